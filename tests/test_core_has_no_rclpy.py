@@ -1,0 +1,79 @@
+"""The physics/learning core and the log I/O never depend on ROS 2.
+
+docs/architecture.md: ``turbswim_ros/core`` and ``turbswim_ros/io`` are plain
+numpy/scipy (and mcap), usable without rclpy; only ``turbswim_ros/nodes``
+talks to ROS. Two checks per module: its source names no rclpy import
+(also not inside a function), and importing it in a fresh interpreter does
+not load rclpy transitively.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+ROS_FREE_PACKAGES = ("core", "io")
+
+
+def ros_free_modules() -> list[tuple[str, Path]]:
+    """(dotted module name, file) of every module under the ROS-free packages that exist."""
+    modules = []
+    for package in ROS_FREE_PACKAGES:
+        folder = REPO_ROOT / "turbswim_ros" / package
+        for path in sorted(folder.rglob("*.py")) if folder.is_dir() else []:
+            if "__pycache__" in path.parts:
+                continue
+            parts = path.relative_to(REPO_ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            modules.append((name, path))
+    return modules
+
+
+MODULES = ros_free_modules()
+IDS = [name for name, _ in MODULES]
+
+
+def rclpy_imports(source: str) -> list[str]:
+    """The import statements (and ``importlib``/``__import__`` calls with a literal) naming rclpy."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
+                and isinstance(node.args[0].value, str) \
+                and getattr(node.func, "id", getattr(node.func, "attr", "")) in ("__import__", "import_module"):
+            names = [node.args[0].value]
+        found += [f"line {node.lineno}: {n}" for n in names if n == "rclpy" or n.startswith("rclpy.")]
+    return found
+
+
+def test_the_ros_free_packages_exist():
+    assert any(name == "turbswim_ros.core" for name in IDS), "turbswim_ros/core/__init__.py is missing"
+
+
+@pytest.mark.parametrize("name,path", MODULES, ids=IDS)
+def test_source_has_no_rclpy_import(name, path):
+    found = rclpy_imports(path.read_text())
+    assert not found, f"{name} imports rclpy ({'; '.join(found)}): the core must run without ROS 2"
+
+
+@pytest.mark.parametrize("name,path", MODULES, ids=IDS)
+def test_import_does_not_load_rclpy(name, path):
+    # From the source tree (cwd first on sys.path), in a fresh interpreter, so no
+    # other test's imports interfere.
+    code = ("import importlib, json, sys; importlib.import_module(sys.argv[1]); "
+            "print(json.dumps(sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))))")
+    result = subprocess.run([sys.executable, "-c", code, name], cwd=REPO_ROOT, capture_output=True,
+                            text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, f"{name} does not import on its own:\n{result.stderr[-3000:]}"
+    loaded = json.loads(result.stdout.strip().splitlines()[-1])
+    assert not loaded, f"importing {name} loads {loaded}: the core must run without ROS 2"

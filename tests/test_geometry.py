@@ -1,0 +1,62 @@
+"""Torus geometry: wrapping, minimum image, distances, unit vectors (core/geometry.py)."""
+
+import itertools
+import warnings
+
+import numpy as np
+
+from turbswim_ros.core import geometry
+
+L = 2.0 * np.pi
+
+
+def test_wrap_lands_in_the_half_open_box():
+    x = np.array([-1e-20, -L, 0.0, L, 3.5 * L, -7.25 * L, L - 1e-15, 1e300 * 0 + 12.0])
+    w = geometry.wrap(x, L)
+    assert np.all((w >= 0) & (w < L)), "wrapped positions must lie in [0, L)"
+    assert w[0] == 0.0, "a tiny negative position rounds onto L and must become 0, not L"
+    np.testing.assert_allclose(np.cos(w), np.cos(x), atol=1e-12,
+                               err_msg="wrapping must move a position by whole periods only")
+
+
+def test_minimum_image_interval_and_equivalence():
+    rng = np.random.default_rng(0)
+    d = rng.uniform(-10 * L, 10 * L, size=(10000, 3))
+    m = geometry.minimum_image(d, L)
+    assert np.all((m >= -L / 2) & (m < L / 2)), "minimum-image components must lie in [-L/2, L/2)"
+    periods = (d - m) / L
+    np.testing.assert_allclose(periods, np.round(periods), atol=1e-9,
+                               err_msg="the minimum image must differ from d by whole periods")
+    half = geometry.minimum_image(np.array([L / 2, -L / 2]), L)
+    assert np.all(half == -L / 2), "exactly half a period apart maps to -L/2 (half-open convention)"
+
+
+def test_torus_distance_is_the_shortest_over_periodic_images():
+    rng = np.random.default_rng(1)
+    for dim in (2, 3):
+        a = rng.uniform(0, L, size=(500, dim))
+        b = rng.uniform(0, L, size=(500, dim))
+        brute = np.min([np.linalg.norm(b + np.array(s) * L - a, axis=1)
+                        for s in itertools.product((-1, 0, 1), repeat=dim)], axis=0)
+        got = geometry.torus_distance(a, b, L)
+        np.testing.assert_allclose(got, brute, rtol=1e-13,
+                                   err_msg="torus distance must be the shortest distance between images")
+        np.testing.assert_array_equal(got, geometry.torus_distance(b, a, L),
+                                      err_msg="torus distance must be symmetric")
+        assert np.all(got <= np.sqrt(dim) * L / 2 + 1e-12), "no two points are further than √dim L/2"
+        sep = geometry.torus_separation(a, b, L)
+        np.testing.assert_allclose(geometry.wrap(a + sep, L), b, atol=1e-12,
+                                   err_msg="a + separation(a, b) must land on b")
+
+
+def test_unit_handles_zero_vectors_without_warnings():
+    v = np.array([[3.0, 4.0], [0.0, 0.0], [-1e-200, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with np.errstate(divide="raise", invalid="raise"):
+            u = geometry.unit(v)
+            f = geometry.unit(v, fallback=np.array([0.0, 1.0]))
+    np.testing.assert_allclose(u[0], [0.6, 0.8], err_msg="unit() must normalise a nonzero vector")
+    assert np.all(u[1] == 0.0), "a zero vector has no direction: unit() leaves it zero"
+    assert np.all(f[1] == [0.0, 1.0]), "a zero vector takes the fallback direction"
+    assert np.all(f[0] == u[0]), "the fallback must not touch nonzero vectors"

@@ -1,0 +1,155 @@
+"""Swimmer shards: master–slave bookkeeping, adversarial reward, shard invariance, arrivals.
+
+The flow here is the steady Taylor–Green cellular flow sampled analytically,
+so the shard is tested apart from the DNS.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from turbswim_ros.core.params import ParameterError
+from turbswim_ros.core.qlearning import StateChanges
+from turbswim_ros.core.shard import MASTER, NAIVE, SwimmerShard
+from turbswim_ros.core.states import state_space
+
+L = 2.0 * np.pi
+
+
+def cellular_samples(positions: np.ndarray, amplitude: float = 1.0) -> np.ndarray:
+    """u = A(sin x cos y, −cos x sin y), ω = ∂x u_y − ∂y u_x = 2A sin x sin y."""
+    x, y = positions[:, 0], positions[:, 1]
+    u = amplitude * np.sin(x) * np.cos(y)
+    v = -amplitude * np.cos(x) * np.sin(y)
+    w = 2.0 * amplitude * np.sin(x) * np.sin(y)
+    return np.stack([u, v, w], axis=1)
+
+
+def make_shard(shard_id: int = 0, num_shards: int = 1, *, controller: str = "adversarial_q",
+               num_swimmers: int = 40, epsilon: float = 0.2, **swimmer_params) -> SwimmerShard:
+    params = {"num_swimmers": num_swimmers, "controller": controller, "swim_speed_ratio": 1.0,
+              "reorientation_ratio": 0.5, **swimmer_params}
+    return SwimmerShard(params, state_space(2), dim=2, length=L, seed=1234, u_rms=1.0,
+                        omega_rms=1.0, epsilon=epsilon, shard_id=shard_id, num_shards=num_shards)
+
+
+def run(shards: list[SwimmerShard], steps: int, q: np.ndarray, dt: float = 0.02,
+        sample=cellular_samples) -> list[tuple[StateChanges, np.ndarray]]:
+    history = []
+    for step in range(steps):
+        results = [s.sense(sample(s.sample_positions()), step, step * dt, dt, q) for s in shards]
+        changes = StateChanges.concatenate([r.state_changes for r in results], step=step)
+        arrivals = np.concatenate([r.arrivals.swimmer_id * 10 + r.arrivals.population
+                                   for r in results])
+        history.append((changes, np.sort(arrivals)))
+        for s in shards:
+            s.advance(dt)
+    return history
+
+
+def test_reward_is_zero_when_the_master_acts_naively():
+    shard = make_shard(controller="naive")
+    history = run([shard], 400, q=None)
+    rewards = np.concatenate([c.reward[~c.terminal] for c, _ in history])
+    assert rewards.size > 20, "expected state changes in the cellular flow"
+    assert np.all(rewards == 0.0), ("adversarial reward R^AD = |X^Sl−X^T| − |X−X^T| must vanish "
+                                    f"when the master is naive; max |R| = {np.abs(rewards).max()}")
+
+
+def test_results_do_not_depend_on_the_number_of_shards():
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(12, 4))
+    one = run([make_shard()], 300, q)
+    three = run([make_shard(k, 3) for k in range(3)], 300, q)
+    for (c1, a1), (c3, a3) in zip(one, three):
+        for name in ("swimmer_id", "previous_state", "action", "next_state", "reward", "terminal"):
+            assert np.array_equal(getattr(c1, name), getattr(c3, name)), (
+                f"state change field {name} differs between 1 and 3 shards at step {c1.step}")
+        assert np.array_equal(a1, a3), "arrivals differ between 1 and 3 shards"
+    assert sum(len(c) for c, _ in one) > 50
+
+
+def test_slave_restarts_from_master_at_each_state_change():
+    q = np.random.default_rng(2).normal(size=(12, 4))
+    shard = make_shard()
+    dt = 0.02
+    for step in range(200):
+        result = shard.sense(cellular_samples(shard.sample_positions()), step, step * dt, dt, q)
+        changed = np.isin(shard.master.ids, result.state_changes.swimmer_id[~result.state_changes.terminal])
+        assert np.array_equal(shard.slave.position[changed], shard.master.position[changed]), (
+            "slave position must be re-initialised to the master's at a state change")
+        assert np.array_equal(shard.slave.direction[changed], shard.master.direction[changed])
+        shard.advance(dt)
+
+
+def test_naive_swimmer_in_still_fluid_arrives_after_free_flight_time():
+    shard = make_shard(controller="naive", num_swimmers=5, reorientation_ratio=0.0, swim_speed_ratio=1.0)
+    dt = 1e-3
+    expected = (L / 3 - L / 50) / shard.swim_speed
+    still = lambda positions: np.zeros((len(positions), 3))  # noqa: E731
+    arrival_time = {}
+    for step in range(int(1.2 * expected / dt)):
+        result = shard.sense(still(shard.sample_positions()), step, step * dt, dt, None)
+        a = result.arrivals
+        for i, pop, t0, t1 in zip(a.swimmer_id, a.population, a.release_time, a.arrival_time):
+            arrival_time.setdefault((int(i), int(pop)), t1 - t0)
+        shard.advance(dt)
+    assert len(arrival_time) == 10, "every master and naive swimmer must arrive in still fluid"
+    for key, T in arrival_time.items():
+        assert abs(T - expected) <= dt * (1 + 1e-9), (
+            f"swimmer {key}: arrival after {T}, free flight (L/3 − L/50)/V_s = {expected} (one step {dt})")
+
+
+def test_released_swimmer_starts_at_release_distance_from_a_new_target():
+    shard = make_shard(controller="naive", num_swimmers=8, reorientation_ratio=0.0)
+    dt = 2e-3
+    still = lambda positions: np.zeros((len(positions), 3))  # noqa: E731
+    old_target = shard.naive.target.copy()
+    for step in range(2000):
+        result = shard.sense(still(shard.sample_positions()), step, step * dt, dt, None)
+        if len(result.arrivals):
+            break
+        shard.advance(dt)
+    moved = np.any(shard.naive.target != old_target, axis=1)
+    assert moved.any(), "an arrived naive swimmer must get a new target"
+    d = np.linalg.norm(((shard.naive.position - shard.naive.target + L / 2) % L) - L / 2, axis=1)
+    assert np.allclose(d[moved], L / 3, rtol=0, atol=1e-12), "release must be at distance L/3 (minimum image)"
+
+
+def test_external_naive_directions_reproduce_the_internal_naive_controller():
+    internal = make_shard(controller="naive")
+    external = make_shard(controller="external")
+    dt = 0.02
+    for step in range(300):
+        internal.sense(cellular_samples(internal.sample_positions()), step, step * dt, dt, None)
+        obs = external.sense(cellular_samples(external.sample_positions()), step, step * dt, dt,
+                             None).observation
+        external.set_control_directions(obs.target_direction)
+        internal.advance(dt)
+        external.advance(dt)
+    for pop_i, pop_e in zip(internal.populations, external.populations):
+        assert np.array_equal(pop_i.position, pop_e.position), (
+            "external ô = T̂ must give bitwise the trajectories of the internal naive controller")
+
+
+def test_invalid_parameters_are_rejected_with_name_and_range():
+    with pytest.raises(ParameterError, match="swim_speed_ratio"):
+        make_shard(swim_speed_ratio=-1.0)
+    with pytest.raises(ParameterError, match="controller"):
+        make_shard(controller="clever")
+    with pytest.raises(ParameterError, match="shard_id"):
+        make_shard(shard_id=3, num_shards=3)
+    with pytest.raises(ParameterError, match="epsilon"):
+        make_shard(epsilon=1.5)
+
+
+def test_arrivals_are_labelled_by_population():
+    shard = make_shard(controller="naive", num_swimmers=6, reorientation_ratio=0.0)
+    dt = 2e-3
+    seen = set()
+    for step in range(2500):
+        result = shard.sense(np.zeros((18, 3)), step, step * dt, dt, None)
+        seen.update(result.arrivals.population.tolist())
+        shard.advance(dt)
+    assert seen == {MASTER, NAIVE}, f"arrivals must come from masters (0) and naive (2), got {seen}"

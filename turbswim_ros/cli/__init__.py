@@ -1,0 +1,1 @@
+"""Console entry points (``python -m turbswim_ros.cli.<name>``)."""

@@ -1,0 +1,180 @@
+"""The in-process reference engine: flow + smart and naive swimmers + learner.
+
+:class:`Engine` runs, in one process and one after the other, what the ROS 2
+node graph runs in separate processes: the DNS (:class:`~.flow.Flow`), one or
+more :class:`~.shard.SwimmerShard` (the swimmers), and the
+:class:`~.learner.Learner` (the shared Q matrix). It is the reference the graph
+must equal bitwise for the same seed, so the two share every semantic choice:
+
+- iteration ``n``: sample the flow at ``X_n`` → shards sense, report state
+  changes and arrivals, act with the Q matrix of iterations ``< n`` → learner
+  arbitrates and applies iteration ``n``'s update → shards advance by ``dt_n``
+  → flow advances by ``dt_n``;
+- separate seeded streams: flow forcing, learner arbitration, and the
+  swimmers' counter-based streams, all derived from the run seed.
+
+A run file (YAML) has the sections ``run``, ``flow``, ``swimmers``,
+``states`` and ``learning``; each is validated against its declarations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from . import shard as shard_module
+from .flow import Flow
+from .learner import PARAMETERS as LEARNING_PARAMETERS, Learner
+from .params import Parameter, ParameterError, resolve
+from .qlearning import StateChanges
+from .shard import Arrivals, SwimmerShard
+from .states import state_space as make_state_space
+from .statistics import ArrivalLog
+
+RUN_PARAMETERS = (
+    Parameter("seed", 1, "run seed: flow forcing, arbitration and swimmer streams derive from it",
+              kind="int", low=0),
+    Parameter("duration", 50.0, "length of the run in units of τ_Ω = 1/ω_rms", low=0.0, low_open=True),
+    Parameter("flow_state", "", "saved statistically steady flow to start from (.npz); empty: start "
+              "from the flow section's initial condition", kind="str"),
+    Parameter("num_shards", 1, "number of swimmer shards run in-process (results do not depend on it)",
+              kind="int", low=1),
+    Parameter("diagnostics_interval", 200, "steps between recorded flow diagnostics", kind="int", low=1),
+    Parameter("output", "runs", "folder under which the run folder is created", kind="str"),
+    Parameter("name", "run", "name of the run folder", kind="str"),
+)
+
+SECTIONS = ("run", "flow", "swimmers", "states", "learning")
+
+
+def split_seeds(seed: int) -> dict[str, Any]:
+    """Independent streams from one run seed: flow forcing, arbitration, swimmers."""
+    flow_seq, arbitration_seq, swimmer_seq = np.random.SeedSequence(seed).spawn(3)
+    return {
+        "flow": np.random.Generator(np.random.PCG64(flow_seq)),
+        "arbitration": np.random.Generator(np.random.PCG64(arbitration_seq)),
+        "swimmers": int(swimmer_seq.generate_state(1, np.uint64)[0] >> np.uint64(1)),
+    }
+
+
+def validate_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Check a run file's sections; return them as plain dicts (defaults not yet filled)."""
+    unknown = sorted(set(config) - set(SECTIONS))
+    if unknown:
+        raise ParameterError(f"unknown section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}")
+    out = {name: dict(config.get(name) or {}) for name in SECTIONS}
+    resolve(RUN_PARAMETERS, out["run"], section="run")
+    resolve(shard_module.PARAMETERS, out["swimmers"], section="swimmers")
+    resolve(LEARNING_PARAMETERS, out["learning"], section="learning")
+    return out
+
+
+@dataclass
+class StepRecord:
+    """What happened in one iteration."""
+
+    step: int
+    time: float
+    dt: float
+    state_changes: StateChanges
+    arrivals: Arrivals
+    applied: Any
+
+
+@dataclass
+class Engine:
+    """Flow, shards and learner stepped together in one process."""
+
+    config: Mapping[str, Any]
+    flow: Flow | None = None
+    progress: Callable[["Engine"], None] | None = None
+    flow_diagnostics: list[dict[str, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        sections = validate_config(self.config)
+        self.run_params = resolve(RUN_PARAMETERS, sections["run"], section="run")
+        seeds = split_seeds(self.run_params.seed)
+        if self.flow is None:
+            if self.run_params.flow_state:
+                self.flow = Flow.load(self.run_params.flow_state, overrides=sections["flow"])
+            else:
+                self.flow = Flow(sections["flow"], rng=seeds["flow"])
+        self.flow.rng = seeds["flow"]
+        stats = getattr(self.flow, "reference_statistics", None) or self.flow.diagnostics()
+        self.u_rms, self.omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])
+        self.tau_omega = 1.0 / self.omega_rms
+        self.state_space = make_state_space(self.flow.dim, **sections["states"])
+        self.learner = Learner(self.state_space.num_states, self.state_space.num_actions,
+                               sections["learning"], rng=seeds["arbitration"])
+        epsilon = resolve(LEARNING_PARAMETERS, sections["learning"]).epsilon
+        self.shards = [
+            SwimmerShard(sections["swimmers"], self.state_space, dim=self.flow.dim,
+                         length=self.flow.length, seed=seeds["swimmers"], u_rms=self.u_rms,
+                         omega_rms=self.omega_rms, epsilon=epsilon, shard_id=k,
+                         num_shards=self.run_params.num_shards, time=self.flow.time)
+            for k in range(self.run_params.num_shards)]
+        self.arrivals = ArrivalLog()
+        self.start_time = self.flow.time
+        self.step_index = 0
+
+    @property
+    def end_time(self) -> float:
+        return self.start_time + self.run_params.duration * self.tau_omega
+
+    def step(self) -> StepRecord:
+        """One iteration of the protocol in the module docstring."""
+        flow, step = self.flow, self.step_index
+        dt = flow.cfl_dt()
+        time = flow.time
+        if step % self.run_params.diagnostics_interval == 0:
+            self.flow_diagnostics.append({"step": step, **flow.diagnostics()})
+        positions = np.concatenate([s.sample_positions() for s in self.shards])
+        samples = flow.sample(positions)
+        results, offset = [], 0
+        q_before = self.learner.q.copy()
+        for s in self.shards:
+            rows = 3 * s.num_local
+            results.append(s.sense(samples[offset:offset + rows], step, time, dt, q_before))
+            offset += rows
+        changes = StateChanges.concatenate([r.state_changes for r in results], step=step)
+        arrivals = _concatenate_arrivals([r.arrivals for r in results])
+        applied = self.learner.process(changes)
+        if len(arrivals):
+            self.arrivals.append(arrivals.swimmer_id, arrivals.population, arrivals.release_time,
+                                 arrivals.arrival_time)
+        for s in self.shards:
+            s.advance(dt)
+        flow.step(dt)
+        self.step_index += 1
+        return StepRecord(step, time, dt, changes, arrivals, applied)
+
+    def run(self, *, steps: int | None = None, progress_every: int = 500) -> None:
+        """Run ``steps`` iterations, or until ``duration`` τ_Ω have elapsed."""
+        done = 0
+        while (done < steps) if steps is not None else (self.flow.time < self.end_time):
+            self.step()
+            done += 1
+            if self.progress is not None and done % progress_every == 0:
+                self.progress(self)
+
+
+def _concatenate_arrivals(batches: list[Arrivals]) -> Arrivals:
+    """One iteration's arrivals of all shards, ordered by (population, swimmer id)."""
+    merged = [np.concatenate([getattr(b, f) for b in batches])
+              for f in ("swimmer_id", "population", "release_time", "arrival_time")]
+    order = np.lexsort((merged[0], merged[1]))
+    return Arrivals(*(a[order] for a in merged))
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a YAML run file."""
+    import yaml
+
+    with open(path, encoding="utf-8") as handle:
+        data = yaml.safe_load(handle) or {}
+    if not isinstance(data, dict):
+        raise ParameterError(f"{path}: a run file must be a mapping of sections {', '.join(SECTIONS)}")
+    return data

@@ -1,0 +1,425 @@
+"""``Flow``: the DNS behind the swimmers, one class for 2D and 3D.
+
+A :class:`Flow` owns the grid (:mod:`.grid`), the physics (:mod:`.flow2d`
+or :mod:`.flow3d`), the time scheme (:mod:`.time_stepping`: integrating-
+factor RK3 in 2D, exponential AB2 in 3D, as in the paper), the forcing
+(:mod:`.forcing`) and the ``numpy.random.Generator`` the forcing draws from.
+Everything the swimmers need goes through :meth:`Flow.sample` (velocity and
+vorticity at arbitrary positions) and :meth:`Flow.sampling_fields`.
+
+Time step. :meth:`Flow.cfl_dt` returns the largest ``dt`` with
+``dt · max_x |u| ≤ cfl · Δx`` and ``dt ≤ dt_max``, rounded *down* to the
+ladder ``dt_max · 2^{-j/8}`` (``j = 0, 1, …``): the step then changes only
+when the CFL limit crosses a rung (≈ 9 % apart), the schemes reuse their
+cached exponentials, and a 1-ulp difference in ``max |u|`` between two code
+paths cannot change ``dt``.
+
+Reproducibility. Given the same parameters, random generator state and
+sequence of ``dt``, two ``Flow`` objects — in one process or in two — evolve
+bitwise identically (FFT plans come from a shared wisdom file, see
+:mod:`.fft`; no threads outside FFTW; the forcing draws the same number of
+normals every step). The explicit terms at the start of each step are always
+computed from the sampling fields' buffers, whether or not they were asked
+for, so sampling never changes the flow.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .diagnostics import RunningAverage, flow_statistics, spectrum
+from .forcing import BandOUForcing, ConstantPowerForcing
+from .grid import SpectralGrid
+from .params import Parameter, ParameterError, resolve
+from .time_stepping import SCHEMES
+from .flow2d import Vorticity2D
+from .flow3d import Velocity3D
+
+__all__ = ["Flow"]
+
+TWO_PI = 2.0 * math.pi
+
+_LADDER = 8  # rungs per factor 2 in the CFL time-step ladder
+
+_SHAPE_KEYS = ("dimension", "n", "length")
+_INITIAL_KEYS = ("initial_condition", "initial_energy", "initial_peak_wavenumber")
+_FORCING_KEYS = ("forcing_k_min", "forcing_k_max", "forcing_power", "forcing_correlation_time",
+                 "injection_rate", "injection_k_max")
+
+
+class Flow:
+    """Pseudospectral DNS of eq. (1) (2D) or eq. (2) (3D) of the paper on the 2π-periodic box."""
+
+    PARAMETERS: tuple[Parameter, ...] = (
+        Parameter("dimension", 2, "space dimension: 2 (vorticity form, eq. 1) or 3 (Navier–Stokes, eq. 2)",
+                  kind="int", low=2, high=3),
+        Parameter("n", 256, "collocation points per side (3D default 128, the paper's table)",
+                  kind="int", low=8, high=2048, even=True),
+        Parameter("length", TWO_PI, "box side L (fixed at 2π)", unit="length", low=TWO_PI, high=TWO_PI),
+        Parameter("nu", 0.002, "kinematic viscosity ν (paper: 0.002 in 2D and 3D)",
+                  unit="length²/time", low=0.0, low_open=True),
+        Parameter("alpha", 0.05, "linear friction α (paper: 0.05 in 2D; the 3D default is 0)",
+                  unit="1/time", low=0.0),
+        Parameter("forcing_k_min", 3.0, "2D: lowest forced wavenumber |k| of the random band forcing",
+                  unit="2π/L", low=1.0),
+        Parameter("forcing_k_max", 5.0, "2D: highest forced wavenumber |k| of the random band forcing",
+                  unit="2π/L", low=1.0),
+        Parameter("forcing_power", 0.08, "2D: nominal energy injection rate P of the band forcing "
+                  "(white-noise limit; the measured rate is the diagnostic injection_rate)",
+                  unit="length²/time³", low=0.0),
+        Parameter("forcing_correlation_time", 0.05, "2D: Ornstein–Uhlenbeck correlation time τ_f "
+                  "of the band forcing", unit="time", low=0.0, low_open=True),
+        Parameter("injection_rate", 0.02, "3D: constant energy injection rate ε at |k| <= injection_k_max",
+                  unit="length²/time³", low=0.0),
+        Parameter("injection_k_max", 2.0, "3D: forced shells 0 < |k| <= injection_k_max",
+                  unit="2π/L", low=1.0),
+        Parameter("cfl", 0.5, "Courant number: dt <= cfl·Δx / max|u| (3D default 0.3)",
+                  low=0.0, high=2.0, low_open=True),
+        Parameter("dt_max", 0.01, "upper bound of the time step (3D default 0.02)",
+                  unit="time", low=0.0, low_open=True),
+        Parameter("scheme", "auto", "time scheme: auto (rk3 in 2D, etd_ab2 in 3D, as in the paper), "
+                  "rk3 (integrating-factor SSP-RK3) or etd_ab2 (exponential Adams–Bashforth 2)",
+                  kind="str", choices=("auto", "rk3", "etd_ab2")),
+        Parameter("threads", 1, "FFTW threads (results are reproducible for a given value)",
+                  kind="int", low=1, high=64),
+        Parameter("initial_condition", "noise", "noise (random solenoidal field peaked at "
+                  "initial_peak_wavenumber), taylor_green, or abc (3D Arnold–Beltrami–Childress)",
+                  kind="str", choices=("noise", "taylor_green", "abc")),
+        Parameter("initial_energy", 0.5, "kinetic energy ½⟨|u|²⟩ of the initial condition",
+                  unit="length²/time²", low=0.0),
+        Parameter("initial_peak_wavenumber", 4.0, "peak of the initial 'noise' spectrum "
+                  "E(k) ∝ k⁴ exp(−2 k²/k_p²)", unit="2π/L", low=1.0),
+        Parameter("seed", 0, "seed of the forcing generator when none is passed in", kind="int", low=0),
+    )
+
+    #: Defaults that differ in 3D (the paper's 3D column), used where a key is not given.
+    DIMENSION_DEFAULTS: dict[int, dict[str, Any]] = {
+        3: {"n": 128, "alpha": 0.0, "cfl": 0.3, "dt_max": 0.02},
+    }
+
+    # ----------------------------------------------------------------- set-up
+    @classmethod
+    def resolve_parameters(cls, params: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Validate ``params`` and fill in the defaults (3D ones where ``dimension`` is 3)."""
+        given = dict(params or {})
+        dim = resolve(cls.PARAMETERS[:1], {k: v for k, v in given.items() if k == "dimension"},
+                      strict=False).dimension
+        merged = {**cls.DIMENSION_DEFAULTS.get(dim, {}), **given}
+        values = resolve(cls.PARAMETERS, merged, section="flow").as_dict()
+        if values["forcing_k_min"] > values["forcing_k_max"]:
+            raise ParameterError(f"parameter 'forcing_k_min' = {values['forcing_k_min']} is invalid: "
+                                 f"allowed at most forcing_k_max = {values['forcing_k_max']}")
+        ic = values["initial_condition"]
+        if ic == "abc" and dim != 3:
+            raise ParameterError("parameter 'initial_condition' = 'abc' is invalid: allowed only "
+                                 "with dimension 3")
+        return values
+
+    def __init__(self, params: Mapping[str, Any] | None = None,
+                 rng: np.random.Generator | None = None) -> None:
+        values = self.resolve_parameters(params)
+        self._build(values)
+        self.rng = rng if rng is not None else np.random.default_rng(values["seed"])
+        self.state_hat[...] = self._initial_state()
+        self.forcing_start()
+
+    def _build(self, values: dict[str, Any]) -> None:
+        self.params = dict(values)
+        self.dim, self.n, self.length = values["dimension"], values["n"], float(values["length"])
+        self.grid = SpectralGrid(self.n, self.dim, self.length)
+        p = values
+        if self.dim == 2:
+            k_cut = self.grid.k_max
+            if p["forcing_k_min"] >= k_cut:
+                raise ParameterError(f"parameter 'forcing_k_min' = {p['forcing_k_min']} is invalid: "
+                                     f"allowed below the dealiasing cut-off n/3 = {k_cut:g}")
+            self.forcing = None if p["forcing_power"] == 0 else BandOUForcing(
+                self.grid, p["forcing_k_min"], p["forcing_k_max"], p["forcing_power"],
+                p["forcing_correlation_time"])
+            self.equation = Vorticity2D(self.grid, p["nu"], p["alpha"], self.forcing, p["threads"])
+        else:
+            self.forcing = None if p["injection_rate"] == 0 else ConstantPowerForcing(
+                self.grid, p["injection_rate"], p["injection_k_max"])
+            self.equation = Velocity3D(self.grid, p["nu"], p["alpha"], self.forcing, p["threads"])
+        name = p["scheme"] if p["scheme"] != "auto" else ("rk3" if self.dim == 2 else "etd_ab2")
+        self.scheme_name = name
+        self.scheme = SCHEMES[name](self.equation)
+        self.state_hat = np.zeros(self.equation.state_shape, dtype=complex)
+        self._tendency0 = np.zeros(self.equation.state_shape, dtype=complex)
+        self.time = 0.0
+        self.step_index = 0
+        self.last_dt = 0.0
+        self._fields: np.ndarray | None = None
+        self._reference: dict[str, float] | None = None
+
+    def forcing_start(self) -> None:
+        """(Re)draw the forcing from its stationary distribution with :attr:`rng`."""
+        if self.forcing is not None:
+            self.forcing.start(self.rng)
+
+    def _initial_state(self) -> np.ndarray:
+        g, p = self.grid, self.params
+        ic = p["initial_condition"]
+        coords = g.coordinates()
+        if ic == "taylor_green":
+            x, y = coords[0], coords[1]
+            if self.dim == 2:
+                u = np.stack([np.sin(x) * np.cos(y), -np.cos(x) * np.sin(y)])
+            else:
+                z = coords[2]
+                u = np.stack([np.sin(x) * np.cos(y) * np.cos(z), -np.cos(x) * np.sin(y) * np.cos(z),
+                              np.zeros_like(x)])
+            u_hat = np.fft.rfftn(u, axes=tuple(range(1, self.dim + 1)))
+        elif ic == "abc":
+            x, y, z = coords
+            u = np.stack([np.sin(z) + np.cos(y), np.sin(x) + np.cos(z), np.sin(y) + np.cos(x)])
+            u_hat = np.fft.rfftn(u, axes=(1, 2, 3))
+        else:
+            noise = self.rng.standard_normal((self.dim,) + g.physical_shape)
+            u_hat = np.fft.rfftn(noise, axes=tuple(range(1, self.dim + 1)))
+            k = np.sqrt(g.k2)
+            kp = p["initial_peak_wavenumber"]
+            # per-mode amplitude for E(k) ∝ k⁴ exp(−2k²/kp²): modes per shell ∝ k^{d−1}
+            amplitude = k ** ((4.0 - (self.dim - 1)) / 2.0) * np.exp(-(k / kp) ** 2)
+            u_hat = u_hat * amplitude
+        state = self.equation.state_from_velocity_hat(u_hat)
+        e = flow_statistics(g, self.equation.velocity_hat(state), self.equation.vorticity_hat(state),
+                            p["nu"], p["alpha"])["energy"]
+        target = p["initial_energy"]
+        return state * (math.sqrt(target / e) if e > 0 else 0.0)
+
+    # --------------------------------------------------------------- stepping
+    def sampling_fields(self) -> np.ndarray:
+        """Physical ``[u_x, u_y(, u_z), ω (2D) or ω_x, ω_y, ω_z]`` at :attr:`time`.
+
+        Shape ``(dim + n_omega, n, …, n)``, float64, C-contiguous, read-only.
+        Computed once per step and cached; the array is a view of a solver
+        buffer, valid until the next :meth:`step` (copy it to keep it).
+        """
+        if self._fields is None:
+            fields = self.equation.physical_fields(self.state_hat).view()
+            fields.flags.writeable = False
+            self._fields = fields
+        return self._fields
+
+    def sample(self, positions: np.ndarray) -> np.ndarray:
+        """Velocity and vorticity at ``positions`` ``(count, dim)``: ``(count, dim + n_omega)``.
+
+        Bilinear (2D) / trilinear (3D) periodic interpolation of
+        :meth:`sampling_fields` (:func:`.sampling.interpolate`).
+        """
+        from .sampling import interpolate
+
+        return interpolate(self.sampling_fields(), positions, self.length)
+
+    def max_speed(self) -> float:
+        """``max_x |u|`` over the collocation points at :attr:`time`."""
+        u = self.sampling_fields()[: self.dim]
+        return math.sqrt(float(np.max(np.einsum("i...,i...->...", u, u))))
+
+    def cfl_dt(self) -> float:
+        """The CFL time step: ``min(cfl·Δx/max|u|, dt_max)`` rounded down to the ladder ``dt_max·2^{-j/8}``."""
+        dt_max, speed = self.params["dt_max"], self.max_speed()
+        limit = self.params["cfl"] * self.grid.dx / speed if speed > 0 else math.inf
+        if limit >= dt_max:
+            return dt_max
+        j = max(0, math.ceil(_LADDER * math.log2(dt_max / limit)))
+        dt = dt_max * 2.0 ** (-j / _LADDER)
+        while dt > limit:
+            j += 1
+            dt = dt_max * 2.0 ** (-j / _LADDER)
+        return dt
+
+    def step(self, dt: float | None = None) -> float:
+        """Advance one time step (``cfl_dt()`` if ``dt`` is None); return the ``dt`` used."""
+        if dt is None:
+            dt = self.cfl_dt()
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"time step must be positive and finite, got {dt}")
+        self.sampling_fields()  # the start-of-step fields: same code path whether sampled or not
+        tendency0 = self.equation.nonlinear_from_fields(self.state_hat, self._tendency0)
+        self.scheme.step(self.state_hat, self.time, dt, tendency0=tendency0)
+        if self.forcing is not None:
+            self.forcing.advance(dt, self.rng)
+        self.time += dt
+        self.step_index += 1
+        self.last_dt = dt
+        self._fields = None
+        return dt
+
+    def run(self, duration: float, callback: Callable[["Flow"], None] | None = None) -> int:
+        """Step with :meth:`cfl_dt` until ``time`` has advanced by ``duration``; return the steps made."""
+        end, steps = self.time + duration, 0
+        while self.time < end - 1e-12:
+            self.step()
+            steps += 1
+            if callback is not None:
+                callback(self)
+        return steps
+
+    # ------------------------------------------------------------- set state
+    def set_velocity(self, velocity: np.ndarray) -> None:
+        """Set the state from a physical velocity ``(dim, n, …, n)`` (projected, dealiased)."""
+        u_hat = np.fft.rfftn(np.asarray(velocity, dtype=float), axes=tuple(range(1, self.dim + 1)))
+        self.set_velocity_hat(u_hat)
+
+    def set_velocity_hat(self, velocity_hat: np.ndarray) -> None:
+        """Set the state from spectral velocity (rfft layout); restarts a multistep scheme."""
+        self.state_hat[...] = self.equation.state_from_velocity_hat(velocity_hat)
+        self.scheme.reset()
+        self._fields = None
+
+    def set_vorticity(self, vorticity: np.ndarray) -> None:
+        """2D: set the state from the physical vorticity ``(n, n)`` (dealiased, zero mean)."""
+        if self.dim != 2:
+            raise ValueError("set_vorticity is for 2D flows; use set_velocity in 3D")
+        w_hat = np.fft.rfftn(np.asarray(vorticity, dtype=float)) * self.grid.dealias
+        w_hat[0, 0] = 0.0
+        self.state_hat[...] = w_hat
+        self.scheme.reset()
+        self._fields = None
+
+    # ------------------------------------------------------------ diagnostics
+    def velocity(self) -> np.ndarray:
+        """Physical velocity ``(dim, n, …, n)`` at :attr:`time` (a copy)."""
+        return self.sampling_fields()[: self.dim].copy()
+
+    def vorticity(self) -> np.ndarray:
+        """Physical vorticity: ``(n, n)`` in 2D, ``(3, n, n, n)`` in 3D (a copy)."""
+        w = self.sampling_fields()[self.dim:]
+        return (w[0] if self.dim == 2 else w).copy()
+
+    def velocity_hat(self) -> np.ndarray:
+        """Spectral velocity ``(dim, *spectral_shape)``."""
+        return self.equation.velocity_hat(self.state_hat)
+
+    def vorticity_hat(self) -> np.ndarray:
+        """Spectral vorticity ``(n_omega, *spectral_shape)``."""
+        return self.equation.vorticity_hat(self.state_hat)
+
+    def injection_rate(self) -> float:
+        """Energy injection rate ``⟨u·f⟩`` of the forcing at :attr:`time`."""
+        return self.equation.injection_rate(self.state_hat)
+
+    def diagnostics(self) -> dict[str, float]:
+        """Energy, enstrophy, u_rms, ω_rms, τ_Ω, λ, R_λ, k_max η, injection and dissipation rates, time, dt."""
+        p = self.params
+        out = flow_statistics(self.grid, self.velocity_hat(), self.vorticity_hat(), p["nu"], p["alpha"])
+        out["injection_rate"] = self.injection_rate()
+        out["time"] = self.time
+        out["dt"] = self.last_dt
+        out["step"] = float(self.step_index)
+        return out
+
+    def spectrum(self) -> tuple[np.ndarray, np.ndarray]:
+        """Shell-summed energy spectrum ``(k, E(k))``, ``Σ E(k) = energy``."""
+        return spectrum(self.grid, self.velocity_hat())
+
+    # ------------------------------------------------------ reference statistics
+    @property
+    def reference_statistics(self) -> dict[str, float]:
+        """Time averages over the spin-up's averaging window (u_rms, omega_rms, tau_omega, R_λ, …).
+
+        If none were measured (:meth:`measure_reference_statistics`), the
+        instantaneous values, with ``averaging_time = 0``.
+        """
+        if self._reference is not None:
+            return dict(self._reference)
+        d = self.diagnostics()
+        out = {key: d[key] for key in ("u_rms", "omega_rms", "tau_omega", "reynolds_lambda",
+                                       "taylor_microscale", "energy", "enstrophy", "injection_rate",
+                                       "dissipation_viscous", "dissipation_friction", "kmax_eta", "dt")}
+        out.update(averaging_time=0.0, samples=1.0)
+        return out
+
+    def measure_reference_statistics(self, duration: float, every: int = 10,
+                                     callback: Callable[["Flow"], None] | None = None) -> dict[str, float]:
+        """Run for ``duration`` and store time averages of the diagnostics (sampled every ``every`` steps)."""
+        average = RunningAverage()
+        since = 0.0
+
+        def sample(flow: "Flow") -> None:
+            nonlocal since
+            since += flow.last_dt
+            if flow.step_index % every == 0:
+                average.add(flow.diagnostics(), since)
+                since = 0.0
+            if callback is not None:
+                callback(flow)
+
+        self.run(duration, sample)
+        if average.samples == 0:
+            average.add(self.diagnostics(), since)
+        self._reference = average.result()
+        return dict(self._reference)
+
+    # --------------------------------------------------------------- save/load
+    def save(self, path: str | Path) -> None:
+        """Write the restartable state to ``path`` (``.npz``): state, time, step, RNG, parameters, statistics."""
+        extra = {}
+        if self.forcing is not None:
+            extra.update({"forcing_" + k: v for k, v in self.forcing.get_state().items()})
+        extra.update({"scheme_" + k: np.asarray(v) for k, v in self.scheme.history().items()})
+        bit = self.rng.bit_generator
+        np.savez(path, state_hat=self.state_hat, time=self.time, step_index=self.step_index,
+                 last_dt=self.last_dt,
+                 rng_state=json.dumps({"name": type(bit).__name__, "state": bit.state}),
+                 params=json.dumps(self.params),
+                 reference_statistics=json.dumps(self._reference), **extra)
+
+    @classmethod
+    def load(cls, path: str | Path, overrides: Mapping[str, Any] | None = None) -> "Flow":
+        """Restore a :meth:`save` d flow; ``overrides`` may change everything but the grid.
+
+        Keys equal to the saved values are accepted (a run file's whole
+        ``flow`` section may be passed); ``dimension``/``n``/``length`` must
+        match; initial-condition keys are ignored (the state comes from the
+        file); a different ``seed`` reseeds the forcing generator; changed
+        forcing parameters restart the forcing from the generator.
+        """
+        with np.load(path, allow_pickle=False) as data:
+            saved = json.loads(str(data["params"]))
+            overrides = dict(overrides or {})
+            for key in _SHAPE_KEYS:
+                if key in overrides and key in saved:
+                    value = resolve([p for p in cls.PARAMETERS if p.name == key], {key: overrides[key]}
+                                    ).as_dict()[key]
+                    if value != saved[key]:
+                        raise ParameterError(f"parameter '{key}' = {overrides[key]!r} is invalid: the "
+                                             f"saved flow {path} has {key} = {saved[key]!r}")
+            merged = {**saved, **{k: v for k, v in overrides.items() if k not in _INITIAL_KEYS}}
+            values = cls.resolve_parameters(merged)
+            for key in _INITIAL_KEYS:
+                values[key] = saved.get(key, values[key])
+            flow = cls.__new__(cls)
+            flow._build(values)
+            flow.state_hat[...] = data["state_hat"]
+            flow.time = float(data["time"])
+            flow.step_index = int(data["step_index"])
+            flow.last_dt = float(data["last_dt"])
+            rng_info = json.loads(str(data["rng_state"]))
+            if values["seed"] != saved.get("seed"):
+                flow.rng = np.random.default_rng(values["seed"])
+            else:
+                bit = getattr(np.random, rng_info["name"])()
+                bit.state = rng_info["state"]
+                flow.rng = np.random.Generator(bit)
+            forcing_changed = any(values[k] != saved.get(k) for k in _FORCING_KEYS)
+            if flow.forcing is not None:
+                keys = [k for k in data.files if k.startswith("forcing_")]
+                if keys and not forcing_changed:
+                    flow.forcing.set_state({k[len("forcing_"):]: data[k] for k in keys})
+                else:
+                    flow.forcing_start()
+            if values["scheme"] == saved.get("scheme"):
+                flow.scheme.set_history({k[len("scheme_"):]: data[k] for k in data.files
+                                         if k.startswith("scheme_")})
+            reference = json.loads(str(data["reference_statistics"]))
+            flow._reference = reference
+        return flow

@@ -1,0 +1,171 @@
+"""3D physics: incompressible Navier–Stokes in rotational form (eq. (2) of the paper).
+
+    ∂t u = P[u × ω] + ν ∇²u − α u + f,   ∇·u = 0,   ω = ∇ × u
+
+pseudospectrally on the periodic box. ``P`` projects onto divergence-free
+fields, ``P(a)_k = a_k − k (k·a_k)/k²``; it eliminates the pressure (which,
+in rotational form, absorbs ``|u|²/2``). The state is ``velocity_hat``,
+shape ``(3, n, n, n//2+1)``. The stiff part is diagonal,
+``L = −(ν k² + α)`` (``α = 0`` in the paper's 3D runs), handled exactly by
+the time scheme; :meth:`Velocity3D.nonlinear` returns ``P[u × ω]``
+(2/3-dealiased) plus the large-scale forcing ``f`` of
+:class:`~.forcing.ConstantPowerForcing`.
+
+One evaluation costs nine real FFTs: six inverse (u and ω, one batched plan)
+and three forward (u × ω). The six physical fields ``[u_x, u_y, u_z, ω_x,
+ω_y, ω_z]`` are exactly the swimmers' stacked sampling fields, so
+:meth:`Velocity3D.physical_fields` followed by
+:meth:`Velocity3D.nonlinear_from_fields` hands them out at no extra cost.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .fft import RealFFT
+from .forcing import ConstantPowerForcing
+from .grid import SpectralGrid
+
+__all__ = ["Velocity3D"]
+
+
+@numba.njit(cache=True)
+def _spectral_fields(u_hat, kx, ky, kz, scale, out):
+    """out ← scale · [u_x, u_y, u_z, ω_x, ω_y, ω_z] in spectral space, ω̂ = i k × û."""
+    n0, n1, n2 = u_hat.shape[1], u_hat.shape[2], u_hat.shape[3]
+    for i in range(n0):
+        a = kx[i]
+        for j in range(n1):
+            b = ky[j]
+            for l in range(n2):
+                c = kz[l]
+                ux = u_hat[0, i, j, l] * scale
+                uy = u_hat[1, i, j, l] * scale
+                uz = u_hat[2, i, j, l] * scale
+                out[0, i, j, l] = ux
+                out[1, i, j, l] = uy
+                out[2, i, j, l] = uz
+                wx = b * uz - c * uy
+                wy = c * ux - a * uz
+                wz = a * uy - b * ux
+                out[3, i, j, l] = complex(-wx.imag, wx.real)
+                out[4, i, j, l] = complex(-wy.imag, wy.real)
+                out[5, i, j, l] = complex(-wz.imag, wz.real)
+
+
+@numba.njit(cache=True)
+def _cross(fields, out):
+    """out ← u × ω (physical)."""
+    n0, n1, n2 = out.shape[1], out.shape[2], out.shape[3]
+    for i in range(n0):
+        for j in range(n1):
+            for l in range(n2):
+                ux = fields[0, i, j, l]
+                uy = fields[1, i, j, l]
+                uz = fields[2, i, j, l]
+                wx = fields[3, i, j, l]
+                wy = fields[4, i, j, l]
+                wz = fields[5, i, j, l]
+                out[0, i, j, l] = uy * wz - uz * wy
+                out[1, i, j, l] = uz * wx - ux * wz
+                out[2, i, j, l] = ux * wy - uy * wx
+
+
+@numba.njit(cache=True)
+def _project(c_hat, kx, ky, kz, keep_x, keep_y, keep_z, out):
+    """out ← P(ĉ) on the modes kept by the 2/3 rule, 0 elsewhere and at k = 0."""
+    n0, n1, n2 = out.shape[1], out.shape[2], out.shape[3]
+    for i in range(n0):
+        a = kx[i]
+        for j in range(n1):
+            b = ky[j]
+            keep = keep_x[i] and keep_y[j]
+            for l in range(n2):
+                if keep and keep_z[l]:
+                    c = kz[l]
+                    k2 = a * a + b * b + c * c
+                    inv = 1.0 / k2 if k2 > 0.0 else 0.0
+                    cx = c_hat[0, i, j, l]
+                    cy = c_hat[1, i, j, l]
+                    cz = c_hat[2, i, j, l]
+                    d = (a * cx + b * cy + c * cz) * inv
+                    out[0, i, j, l] = cx - a * d
+                    out[1, i, j, l] = cy - b * d
+                    out[2, i, j, l] = cz - c * d
+                else:
+                    out[0, i, j, l] = 0.0
+                    out[1, i, j, l] = 0.0
+                    out[2, i, j, l] = 0.0
+    out[0, 0, 0, 0] = 0.0
+    out[1, 0, 0, 0] = 0.0
+    out[2, 0, 0, 0] = 0.0
+
+
+class Velocity3D:
+    """Linear operator and explicit terms of 3D incompressible Navier–Stokes."""
+
+    n_vorticity = 3
+
+    def __init__(self, grid: SpectralGrid, nu: float, alpha: float = 0.0,
+                 forcing: ConstantPowerForcing | None = None, threads: int = 1) -> None:
+        if grid.dim != 3:
+            raise ValueError("Velocity3D needs a 3D grid")
+        self.grid, self.nu, self.alpha, self.forcing = grid, float(nu), float(alpha), forcing
+        self.linear = -(self.nu * grid.k2 + self.alpha)
+        self.state_shape = (3,) + grid.spectral_shape
+        self._k = tuple(np.ascontiguousarray(c.ravel()) for c in grid.k)
+        n = grid.n
+        idx = np.abs(np.fft.fftfreq(n, 1.0 / n))
+        self._keep = (3 * idx < n, 3 * idx < n, 3 * np.arange(n // 2 + 1) < n)
+        self._scale = 1.0 / grid.normalisation
+        self._fields_fft = RealFFT(n, 3, batch=6, threads=threads)
+        self._product_fft = RealFFT(n, 3, batch=3, threads=threads)
+
+    def _finish(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        _cross(self._fields_fft.physical, self._product_fft.physical)
+        self._product_fft.forward()
+        _project(self._product_fft.spectral, *self._k, *self._keep, out)
+        if self.forcing is not None:
+            self.forcing.add_to(out, state_hat)
+        return out
+
+    def physical_fields(self, state_hat: np.ndarray) -> np.ndarray:
+        """Physical ``[u_x, u_y, u_z, ω_x, ω_y, ω_z]`` (internal buffer, valid until the next evaluation)."""
+        fft = self._fields_fft
+        _spectral_fields(state_hat, *self._k, self._scale, fft.spectral)
+        fft.backward()
+        return fft.physical
+
+    def nonlinear(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+        """``out ← P[u × ω]`` (dealiased) ``+ f`` at ``state_hat``; ``t`` unused."""
+        self.physical_fields(state_hat)
+        return self._finish(state_hat, out)
+
+    def nonlinear_from_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Explicit terms at ``state_hat``, whose fields the last :meth:`physical_fields` computed."""
+        return self._finish(state_hat, out)
+
+    # ------------------------------------------------------------ conversions
+    def velocity_hat(self, state_hat: np.ndarray) -> np.ndarray:
+        """``û`` (the state itself)."""
+        return state_hat
+
+    def vorticity_hat(self, state_hat: np.ndarray) -> np.ndarray:
+        """``ω̂ = i k × û``, shape ``(3, n, n, n//2+1)``."""
+        kx, ky, kz = self.grid.k
+        ux, uy, uz = state_hat
+        return 1j * np.stack([ky * uz - kz * uy, kz * ux - kx * uz, kx * uy - ky * ux])
+
+    def state_from_velocity_hat(self, velocity_hat: np.ndarray) -> np.ndarray:
+        """Project ``û`` on solenoidal fields, dealias, zero mean."""
+        g = self.grid
+        k = g.k
+        div = sum(k[i] * velocity_hat[i] for i in range(3)) * g.inv_k2
+        u = np.stack([(velocity_hat[i] - k[i] * div) * g.dealias for i in range(3)])
+        u[:, 0, 0, 0] = 0.0
+        return u
+
+    def injection_rate(self, state_hat: np.ndarray) -> float:
+        """``⟨u·f⟩`` (``ε`` when the forced shells carry energy, 0 without forcing)."""
+        return 0.0 if self.forcing is None else self.forcing.injection_rate(state_hat)

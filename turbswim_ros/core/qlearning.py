@@ -1,0 +1,225 @@
+"""Tabular Q-learning pieces of the adversarial scheme: ε-greedy, Bellman update, arbitration.
+
+The paper (Alageshan, Verma, Bec, Pandit, section "Adversarial Q-learning for
+smart microswimmers") shares one Q matrix among all masters. Each master picks
+its control direction ô by the ε-greedy rule of Watkins & Dayan (1992),
+
+    P[ô] = ε_g/A + (1 − ε_g) δ(ô − ô_max),   ô_max = argmax_a Q(s, a),
+
+and Q is updated only on a state change, by the Bellman equation (5),
+
+    Q(s, a) ← (1 − λ) Q(s, a) + λ [R + γ max_a' Q(s', a')],
+
+with the adversarial reward R^AD = |X^Sl − X^T| − |X − X^T|. To make the
+shared Q converge fast, "at each iteration, we choose one microswimmer at
+random, from the set of microswimmers that have undergone a state change, to
+update the corresponding element of the Q matrix": that is
+:func:`arbitrate` with ``rule='one_random'``; ``rule='all'`` applies every
+state change instead (the canonical multi-agent variant, for comparison).
+
+Nothing here draws random numbers on its own: ε-greedy takes the caller's
+uniforms (counter-based streams keyed by swimmer id and step, so an action
+does not depend on how swimmers are split into shards) and arbitration takes
+the learner's :class:`numpy.random.Generator`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .params import Parameter
+
+UPDATE_RULES: tuple[str, ...] = ("one_random", "all")
+
+PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("learning_rate", 0.01, "learning rate λ of the Bellman update, eq. (5) (paper's table)",
+              low=0.0, high=1.0, low_open=True),
+    Parameter("discount", 0.99, "discount γ of future rewards in the Bellman update (paper's table)",
+              low=0.0, high=1.0),
+    Parameter("epsilon", 0.001, "ε_g of the ε-greedy rule: probability of a uniformly random action "
+              "among all A (paper's table)", low=0.0, high=1.0),
+    Parameter("update_rule", "one_random", "which of an iteration's state changes update Q: "
+              "'one_random' (the paper: one chosen uniformly at random) or 'all'",
+              kind="str", choices=UPDATE_RULES),
+    Parameter("q_initial", 0.0, "initial value of every Q(s, a); with equal values the greedy "
+              "action is action 0 = T̂ (naive)", unit="length"),
+)
+
+
+def greedy_actions(q: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """argmax_a Q(s, a) for each state; ties go to the lowest action index.
+
+    ``numpy.argmax`` returns the first maximum, so a Q matrix with all entries
+    equal (the zero initialisation) maps every state to action 0 = T̂, i.e. the
+    smart swimmers start out naive.
+    """
+    control_map = np.argmax(np.asarray(q), axis=1).astype(np.int64)   # S entries, then one gather
+    return control_map[np.asarray(states, dtype=np.int64)]
+
+
+def epsilon_greedy(q: np.ndarray, states: np.ndarray, explore_uniform: np.ndarray,
+                   action_uniform: np.ndarray, epsilon: float) -> np.ndarray:
+    """Actions of the ε-greedy rule, P[ô] = ε/A + (1 − ε) δ(ô − ô_max), vectorised.
+
+    Swimmer ``i`` explores when ``explore_uniform[i] < epsilon`` and then takes
+    action ``floor(action_uniform[i] * A)`` (uniform over all A actions, the
+    greedy one included, hence the ε/A term); otherwise it takes the greedy
+    action with ties to the lowest index. Uniforms lie in [0, 1) and come from
+    the caller, so the same swimmer at the same step acts the same way however
+    the population is sharded.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2:
+        raise ValueError(f"Q must have shape (num_states, num_actions), got {q.shape}")
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon = {epsilon!r} is outside [0, 1]")
+    states = np.asarray(states, dtype=np.int64)
+    explore_uniform = np.asarray(explore_uniform, dtype=np.float64)
+    action_uniform = np.asarray(action_uniform, dtype=np.float64)
+    if explore_uniform.shape != states.shape or action_uniform.shape != states.shape:
+        raise ValueError("states, explore_uniform and action_uniform must have the same shape, got "
+                         f"{states.shape}, {explore_uniform.shape}, {action_uniform.shape}")
+    num_actions = q.shape[1]
+    actions = greedy_actions(q, states)
+    explore = np.flatnonzero(explore_uniform < epsilon)   # ε_g = 0.001: a handful per step
+    if explore.size:
+        actions[explore] = np.minimum((action_uniform[explore] * num_actions).astype(np.int64),
+                                      num_actions - 1)
+    return actions
+
+
+def bellman_update(q: np.ndarray, state: int, action: int, reward: float, next_state: int,
+                   learning_rate: float, discount: float, terminal: bool = False) -> float:
+    """Apply eq. (5) in place, Q(s,a) ← (1−λ) Q(s,a) + λ [R + γ max_a' Q(s',a')]; return the new Q(s,a).
+
+    The bootstrap value max_a' Q(s', a') is read before Q(s, a) is written, so
+    ``next_state == state`` behaves like the equation. A terminal state change
+    (the master reached its target) has no future: its target is R alone.
+    """
+    target = float(reward)
+    if not terminal:
+        target += discount * float(np.max(q[next_state]))
+    new = (1.0 - learning_rate) * float(q[state, action]) + learning_rate * target
+    q[state, action] = new
+    return new
+
+
+_COLUMNS: dict[str, Any] = {
+    "swimmer_id": np.uint64,
+    "previous_state": np.int64,
+    "action": np.int64,
+    "next_state": np.int64,
+    "reward": np.float64,
+    "terminal": np.bool_,
+}
+
+
+@dataclass
+class StateChanges:
+    """The state changes of one iteration (one row per master that changed state).
+
+    ``previous_state`` is the state the master left, ``action`` the action it
+    held there (the Q entry to update), ``next_state`` the state it entered,
+    ``reward`` the adversarial reward R^AD = |X^Sl − X^T| − |X − X^T| accrued
+    since its previous state change, ``terminal`` true when the change is the
+    arrival at the target (its ``next_state`` is then ignored; shards send -1).
+    Columns are converted to their dtypes on creation.
+    """
+
+    step: int
+    swimmer_id: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint64))
+    previous_state: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    action: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    next_state: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    reward: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))
+    terminal: np.ndarray = field(default_factory=lambda: np.zeros(0, np.bool_))
+
+    def __post_init__(self) -> None:
+        self.step = int(self.step)
+        length = None
+        for name, dtype in _COLUMNS.items():
+            column = np.asarray(getattr(self, name))
+            if name == "swimmer_id" and column.size and np.issubdtype(column.dtype, np.signedinteger) \
+                    and np.any(column < 0):
+                raise ValueError("swimmer ids must be non-negative")
+            column = np.ascontiguousarray(column, dtype=dtype).reshape(-1)
+            if length is None:
+                length = column.size
+            elif column.size != length:
+                raise ValueError(f"StateChanges column '{name}' has {column.size} rows, expected {length}")
+            setattr(self, name, column)
+
+    @classmethod
+    def empty(cls, step: int) -> "StateChanges":
+        """An iteration without any state change."""
+        return cls(step)
+
+    @classmethod
+    def concatenate(cls, batches: Iterable["StateChanges"], step: int | None = None) -> "StateChanges":
+        """Join the batches of one iteration (e.g. one per shard), sorted by swimmer id.
+
+        Sorting makes the result independent of the order in which shards
+        report, which arbitration relies on. All batches must share one step;
+        ``step`` is needed only when ``batches`` is empty.
+        """
+        batches = list(batches)
+        steps = {b.step for b in batches}
+        if step is not None:
+            steps.add(int(step))
+        if not steps:
+            raise ValueError("concatenate() of no batches needs an explicit step")
+        if len(steps) != 1:
+            raise ValueError(f"state changes of different steps cannot be joined: {sorted(steps)}")
+        joined = {name: np.concatenate([getattr(b, name) for b in batches]) if batches
+                  else np.zeros(0, dtype) for name, dtype in _COLUMNS.items()}
+        order = np.argsort(joined["swimmer_id"], kind="stable")
+        return cls(steps.pop(), **{name: column[order] for name, column in joined.items()})
+
+    def __len__(self) -> int:
+        return int(self.swimmer_id.size)
+
+    def take(self, indices: np.ndarray) -> "StateChanges":
+        """The rows ``indices`` (in that order), same step."""
+        indices = np.asarray(indices, dtype=np.int64)
+        return StateChanges(self.step, **{name: getattr(self, name)[indices] for name in _COLUMNS})
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Plain arrays (for messages and logs); ``step`` as a 0-d int64 array."""
+        out: dict[str, np.ndarray] = {"step": np.asarray(self.step, dtype=np.int64)}
+        out.update({name: getattr(self, name).copy() for name in _COLUMNS})
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "StateChanges":
+        """Inverse of :meth:`to_dict`."""
+        return cls(int(np.asarray(data["step"])), **{name: data[name] for name in _COLUMNS})
+
+
+def arbitrate(changes: StateChanges, rng: np.random.Generator, rule: str) -> np.ndarray:
+    """Indices into ``changes`` of the state changes that update Q this iteration.
+
+    The candidates are ordered by swimmer id first, so the choice does not
+    depend on the order in which the changes arrived. ``'one_random'`` (the
+    paper) returns one index chosen uniformly among them with a single
+    ``rng.integers`` draw, and returns nothing without drawing when there is
+    no state change (so idle iterations leave the generator untouched);
+    ``'all'`` returns every index in swimmer-id order. A swimmer can change
+    state at most once per iteration; duplicate ids are an error.
+    """
+    if rule not in UPDATE_RULES:
+        raise ValueError(f"unknown update rule {rule!r}: allowed {', '.join(UPDATE_RULES)}")
+    count = len(changes)
+    if count == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(changes.swimmer_id, kind="stable").astype(np.int64, copy=False)
+    if count > 1:
+        ids = changes.swimmer_id[order]
+        if (ids[1:] == ids[:-1]).any():
+            raise ValueError(f"step {changes.step}: a swimmer has more than one state change in one iteration")
+    if rule == "all":
+        return order
+    pick = int(rng.integers(count))
+    return order[pick:pick + 1]

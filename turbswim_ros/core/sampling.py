@@ -1,0 +1,186 @@
+"""Periodic bilinear (2D) / trilinear (3D) interpolation of stacked fields.
+
+The paper (eqs. 3–4) samples the fluid velocity and vorticity at each
+swimmer's position by bi-linear (2D) or tri-linear (3D) interpolation of the
+collocation-point values. :func:`interpolate` does exactly that for a generic
+stack of fields ``(nf, n, ..., n)`` (velocity, vorticity, and later velocity
+gradients), grid point ``i`` lying at ``x = i L / n``, on the periodic box
+``[0, L)^dim``: positions are wrapped, so any real position (negative ones
+too) is accepted.
+
+The kernels are numba-compiled (``cache=True``, so worker processes do not
+recompile at each start) and run serially over the swimmers unless
+``parallel=True`` is asked for (numba threads; same arithmetic). There is no
+``fastmath``: every swimmer's result is computed by the same sequence of
+floating-point operations whatever the batch, so
+``interpolate(f, X)[a:b] == interpolate(f, X[a:b])`` bitwise and results do not
+depend on how swimmers are split into shards.
+
+In 3D, random positions make the eight corner reads of every swimmer miss the
+cache (6 fields of 128³ are 100 MB). Large batches are therefore visited in
+order of their grid slab (a counting sort on the first cell index, O(count)),
+which only changes the order of the work, never its arithmetic; see
+``docs/swimmers.md`` and ``../shared/notes/performance.md`` for the measured
+effect.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["interpolate"]
+
+# Below this many swimmers the 3D slab ordering costs more than it saves.
+_SORT_THRESHOLD_3D = 2048
+
+
+@numba.njit(cache=True, inline="always")
+def _cell(x: float, scale: float, n: int) -> tuple[int, float]:
+    """Lower grid index and fractional offset of coordinate ``x`` on an ``n``-point periodic axis.
+
+    ``scale = n / L``. ``s = x·scale`` is reduced to ``[0, n)`` by a floor, so
+    negative and far-away positions are wrapped; ``i`` is clipped back into
+    range when round-off puts ``s`` exactly on ``n``. Positions already in
+    the box skip the reduction (it would leave them unchanged anyway).
+    """
+    s = x * scale
+    if s < 0.0 or s >= n:
+        s = s - np.floor(s / n) * n
+    i = int(s)
+    frac = s - i
+    if i >= n:
+        i -= n
+    elif i < 0:
+        i += n
+    return i, frac
+
+
+@numba.njit(cache=True, inline="always")
+def _bilinear_one(fields: np.ndarray, x: float, y: float, scale: float,
+                  out: np.ndarray, p: int) -> None:
+    nf, n = fields.shape[0], fields.shape[1]
+    i0, fx = _cell(x, scale, n)
+    j0, fy = _cell(y, scale, n)
+    i1 = i0 + 1 if i0 + 1 < n else 0
+    j1 = j0 + 1 if j0 + 1 < n else 0
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w01 = (1.0 - fx) * fy
+    w10 = fx * (1.0 - fy)
+    w11 = fx * fy
+    for f in range(nf):
+        out[p, f] = (w00 * fields[f, i0, j0] + w01 * fields[f, i0, j1]
+                     + w10 * fields[f, i1, j0] + w11 * fields[f, i1, j1])
+
+
+@numba.njit(cache=True, inline="always")
+def _trilinear_one(fields: np.ndarray, x: float, y: float, z: float, scale: float,
+                   out: np.ndarray, p: int) -> None:
+    nf, n = fields.shape[0], fields.shape[1]
+    i0, fx = _cell(x, scale, n)
+    j0, fy = _cell(y, scale, n)
+    k0, fz = _cell(z, scale, n)
+    i1 = i0 + 1 if i0 + 1 < n else 0
+    j1 = j0 + 1 if j0 + 1 < n else 0
+    k1 = k0 + 1 if k0 + 1 < n else 0
+    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+    w000 = gx * gy * gz
+    w001 = gx * gy * fz
+    w010 = gx * fy * gz
+    w011 = gx * fy * fz
+    w100 = fx * gy * gz
+    w101 = fx * gy * fz
+    w110 = fx * fy * gz
+    w111 = fx * fy * fz
+    for f in range(nf):
+        out[p, f] = (w000 * fields[f, i0, j0, k0] + w001 * fields[f, i0, j0, k1]
+                     + w010 * fields[f, i0, j1, k0] + w011 * fields[f, i0, j1, k1]
+                     + w100 * fields[f, i1, j0, k0] + w101 * fields[f, i1, j0, k1]
+                     + w110 * fields[f, i1, j1, k0] + w111 * fields[f, i1, j1, k1])
+
+
+@numba.njit(cache=True)
+def _slab_order(positions: np.ndarray, scale: float, n: int) -> np.ndarray:
+    """Swimmer indices grouped by the x slab of their cell (a stable counting sort, O(count))."""
+    count = positions.shape[0]
+    slab = np.empty(count, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(count):
+        i, _ = _cell(positions[p, 0], scale, n)
+        slab[p] = i
+        start[i + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    order = np.empty(count, dtype=np.int64)
+    for p in range(count):
+        order[start[slab[p]]] = p
+        start[slab[p]] += 1
+    return order
+
+
+# The loops over swimmers, serial and threaded. Each calls the same one-point
+# kernel, so both give bitwise the same numbers.
+@numba.njit(cache=True)
+def _bilinear_serial(fields, positions, scale, out):
+    for p in range(positions.shape[0]):
+        _bilinear_one(fields, positions[p, 0], positions[p, 1], scale, out, p)
+
+
+@numba.njit(cache=True, parallel=True)
+def _bilinear_parallel(fields, positions, scale, out):
+    for p in numba.prange(positions.shape[0]):
+        _bilinear_one(fields, positions[p, 0], positions[p, 1], scale, out, p)
+
+
+@numba.njit(cache=True)
+def _trilinear_serial(fields, positions, order, scale, out):
+    for q in range(order.shape[0]):
+        p = order[q]
+        _trilinear_one(fields, positions[p, 0], positions[p, 1], positions[p, 2], scale, out, p)
+
+
+@numba.njit(cache=True, parallel=True)
+def _trilinear_parallel(fields, positions, order, scale, out):
+    for q in numba.prange(order.shape[0]):
+        p = order[q]
+        _trilinear_one(fields, positions[p, 0], positions[p, 1], positions[p, 2], scale, out, p)
+
+
+def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
+                parallel: bool = False) -> np.ndarray:
+    """Sample a stack of periodic fields at arbitrary positions, bi/trilinearly.
+
+    ``fields``: float64 ``(nf, n, n)`` (2D) or ``(nf, n, n, n)`` (3D), axis
+    order ``(x, y[, z])``, value ``i`` at ``x = i·length/n``; ``positions``:
+    ``(count, dim)``, anywhere (wrapped onto the torus). Returns
+    ``(count, nf)``: row ``p`` holds every field at swimmer ``p``.
+    The result is exact at grid points and for fields linear within a cell,
+    and bitwise independent of how positions are batched.
+
+    ``parallel=True`` spreads the swimmers over numba's threads (about 2×
+    faster on two idle cores, same numbers bitwise); the default is serial,
+    because shards running as separate processes already share the cores.
+    """
+    fields = np.ascontiguousarray(fields, dtype=np.float64)
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    dim = fields.ndim - 1
+    if dim not in (2, 3) or len(set(fields.shape[1:])) != 1:
+        raise ValueError(f"fields must have shape (nf, n, n) or (nf, n, n, n), got {fields.shape}")
+    if positions.ndim != 2 or positions.shape[1] != dim:
+        raise ValueError(f"positions must have shape (count, {dim}) for {dim}D fields, "
+                         f"got {positions.shape}")
+    if not (np.isfinite(length) and length > 0):
+        raise ValueError(f"length must be positive and finite, got {length}")
+    if not np.isfinite(positions).all():
+        raise ValueError("positions must be finite (a NaN or inf position has no grid cell)")
+    out = np.empty((positions.shape[0], fields.shape[0]), dtype=np.float64)
+    scale = fields.shape[1] / float(length)
+    if dim == 2:
+        (_bilinear_parallel if parallel else _bilinear_serial)(fields, positions, scale, out)
+    else:
+        if positions.shape[0] >= _SORT_THRESHOLD_3D:
+            order = _slab_order(positions, scale, fields.shape[1])
+        else:
+            order = np.arange(positions.shape[0], dtype=np.int64)
+        (_trilinear_parallel if parallel else _trilinear_serial)(fields, positions, order, scale, out)
+    return out

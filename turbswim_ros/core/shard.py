@@ -1,0 +1,336 @@
+"""A shard of swimmers: masters (smart), their slaves, and naive swimmers.
+
+One :class:`SwimmerShard` owns the swimmers whose global ids fall in its
+slice of ``[0, num_swimmers)``, for both the smart population (master–slave
+pairs) and the naive population. It is the unit that the in-process engine
+runs once and the ``swimmer`` node runs per process, so both execute exactly
+the same code. Per iteration ``n`` (see ``docs/architecture.md``):
+
+1. :meth:`sample_positions` — where the flow must be sampled (masters, slaves,
+   naive, in that order);
+2. :meth:`sense` — from the samples at ``X_n``: arrivals (recorded, swimmers
+   re-released), states, the masters' state changes with their adversarial
+   rewards ``R^AD = |X^Sl − X^T| − |X − X^T|``, slave re-initialisation, and
+   new actions from the Q matrix as it stood before this iteration's update;
+3. optionally :meth:`set_control_directions` (external controller);
+4. :meth:`advance` — integrate eqs. (3)–(4) over the flow's step ``dt``.
+
+Randomness is drawn from counter-based streams keyed by (seed, stream,
+swimmer id, step), so a swimmer's history never depends on the shard layout.
+
+Conventions. A swimmer re-released at step ``n`` (after an arrival) does not
+move during step ``n``: its new position is first sampled at step ``n + 1``,
+and its clock starts then (``release_time = t_{n+1}``). An arrival of a master
+is a terminal state change (reward at the moment of arrival, no bootstrap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from . import geometry, random_streams, swimmers
+from .params import Parameter, ParameterError, resolve
+from .qlearning import StateChanges, epsilon_greedy
+from .states import StateSpace
+from .statistics import MASTER, NAIVE
+
+CONTROLLERS = ("adversarial_q", "naive", "external")
+
+# Streams of the counter-based generator: one purpose for one population each.
+STREAM_MASTER_RELEASE = random_streams.stream_key(random_streams.RELEASE, MASTER)
+STREAM_NAIVE_RELEASE = random_streams.stream_key(random_streams.RELEASE, NAIVE)
+STREAM_EXPLORATION = random_streams.stream_key(random_streams.EXPLORATION, MASTER)
+INITIAL_STEP = -1  # the key of the draws made before the first iteration
+
+PARAMETERS = (
+    Parameter("num_swimmers", 1000, "smart (master–slave pairs) swimmers in the whole run; "
+              "the same number of naive swimmers runs beside them", kind="int", low=1),
+    Parameter("swim_speed_ratio", 1.0, "Ṽ_s = V_s/u_rms, the dimensionless swimming speed",
+              low=0.0),
+    Parameter("reorientation_ratio", 0.5, "B̃ = B ω_rms, the dimensionless reorientation time "
+              "(0: p̂ = ô at once)", low=0.0, allow_inf=True),
+    Parameter("release_distance", 1.0 / 3.0, "r_0/L, the distance from the target at release",
+              low=0.0, high=0.5, low_open=True),
+    Parameter("target_radius", 1.0 / 50.0, "r/L, arrival when closer than this to the target",
+              low=0.0, high=0.5, low_open=True),
+    Parameter("controller", "adversarial_q", "how masters choose ô: adversarial_q (ε-greedy on the "
+              "shared Q), naive (ô = T̂), external (ô from an external controller)",
+              kind="str", choices=CONTROLLERS),
+    Parameter("terminal_update", True, "report an arrival of a master as a terminal state change "
+              "(Bellman update without bootstrap)", kind="bool"),
+)
+
+
+@dataclass
+class Arrivals:
+    """Swimmers that reached their targets in one iteration."""
+
+    swimmer_id: np.ndarray
+    population: np.ndarray
+    release_time: np.ndarray
+    arrival_time: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.swimmer_id)
+
+
+@dataclass
+class Observation:
+    """What an external controller sees of the masters at one iteration."""
+
+    step: int
+    time: float
+    swimmer_id: np.ndarray
+    position: np.ndarray
+    direction: np.ndarray
+    target_direction: np.ndarray
+    velocity: np.ndarray
+    vorticity: np.ndarray
+    state: np.ndarray
+
+
+@dataclass
+class SenseResult:
+    """Everything one shard reports for one iteration."""
+
+    state_changes: StateChanges
+    arrivals: Arrivals
+    observation: Observation
+
+
+class _Population:
+    """Kinematic arrays of one population of the shard (positions, directions, history)."""
+
+    def __init__(self, ids: np.ndarray, dim: int) -> None:
+        count = len(ids)
+        self.ids = ids
+        self.position = np.zeros((count, dim))
+        self.direction = np.zeros((count, dim))
+        self.direction[:, 0] = 1.0
+        self.target = np.zeros((count, dim))
+        self.release_time = np.zeros(count)
+        self.previous_velocity = np.zeros((count, dim))
+        self.has_history = np.zeros(count, dtype=bool)
+        self.frozen = np.zeros(count, dtype=bool)
+        self.control = np.zeros((count, dim))
+        self.velocity = np.zeros((count, dim))
+        self.vorticity = np.zeros((count, 1 if dim == 2 else 3))
+
+    def copy_from(self, other: "_Population", mask: np.ndarray) -> None:
+        """Re-initialise the selected swimmers to ``other``'s (slave := master)."""
+        for name in ("position", "direction", "target", "release_time", "previous_velocity",
+                     "has_history", "frozen"):
+            getattr(self, name)[mask] = getattr(other, name)[mask]
+
+
+class SwimmerShard:
+    """The swimmers of global ids ``[first, last)`` of both populations.
+
+    Parameters are those of :data:`PARAMETERS`; ``state_space`` gives states
+    and actions; ``seed`` keys the counter-based streams;
+    ``flow_statistics`` (u_rms, omega_rms) turn the dimensionless controls
+    into V_s, B and ω₀.
+    """
+
+    def __init__(self, params: Mapping | None, state_space: StateSpace, *, dim: int, length: float,
+                 seed: int, u_rms: float, omega_rms: float, epsilon: float,
+                 shard_id: int = 0, num_shards: int = 1, time: float = 0.0) -> None:
+        self.params = resolve(PARAMETERS, params, section="swimmers")
+        if not 0 <= shard_id < num_shards:
+            raise ParameterError(f"parameter 'shard_id' = {shard_id!r} is invalid: allowed an integer "
+                                 f"in [0, {num_shards - 1}] (num_shards = {num_shards})")
+        if not 0.0 <= epsilon <= 1.0:
+            raise ParameterError(f"parameter 'epsilon' = {epsilon!r} is invalid: allowed [0, 1]")
+        if not (u_rms > 0 and omega_rms > 0):
+            raise ParameterError("flow statistics u_rms and omega_rms must be positive to set "
+                                 f"V_s and B (got u_rms={u_rms}, omega_rms={omega_rms})")
+        self.state_space = state_space
+        self.dim, self.length, self.seed = dim, float(length), int(seed)
+        self.shard_id, self.num_shards = shard_id, num_shards
+        self.epsilon = float(epsilon)
+        self.omega_rms = float(omega_rms)
+        self.swim_speed, self.reorientation_time = swimmers.physical_controls(
+            self.params.swim_speed_ratio, self.params.reorientation_ratio, u_rms, omega_rms)
+        self.release_distance = self.params.release_distance * self.length
+        self.target_radius = self.params.target_radius * self.length
+        self.controller = self.params.controller
+
+        bounds = np.linspace(0, self.params.num_swimmers, num_shards + 1).round().astype(np.int64)
+        ids = np.arange(bounds[shard_id], bounds[shard_id + 1], dtype=np.uint64)
+        self.master = _Population(ids, dim)
+        self.slave = _Population(ids, dim)
+        self.naive = _Population(ids.copy(), dim)
+        self.state = np.full(len(ids), -1, dtype=np.int64)
+        self.action = np.zeros(len(ids), dtype=np.int64)
+        self.previous_dt = 0.0
+
+        everyone = np.ones(len(ids), dtype=bool)
+        self._release(self.master, everyone, STREAM_MASTER_RELEASE, INITIAL_STEP, time)
+        self._release(self.naive, everyone, STREAM_NAIVE_RELEASE, INITIAL_STEP, time)
+        self.slave.copy_from(self.master, everyone)
+        self.master.frozen[:] = self.slave.frozen[:] = self.naive.frozen[:] = False
+
+    # -- public protocol -------------------------------------------------
+    @property
+    def populations(self) -> tuple[_Population, _Population, _Population]:
+        return self.master, self.slave, self.naive
+
+    @property
+    def num_local(self) -> int:
+        return len(self.master.ids)
+
+    def sample_positions(self) -> np.ndarray:
+        """Positions (3·count, dim) at which the flow must be sampled: masters, slaves, naive."""
+        return np.concatenate([p.position for p in self.populations])
+
+    def sense(self, samples: np.ndarray, step: int, time: float, dt: float,
+              q: np.ndarray | None) -> SenseResult:
+        """Process the flow samples of iteration ``step`` at time ``time``.
+
+        ``samples`` has the rows of :meth:`sample_positions` and columns
+        ``[u (dim), ω (1 or 3)]``; ``q`` is the shared Q matrix before this
+        iteration's update (``None`` unless the controller is adversarial_q);
+        ``dt`` is the step the flow is about to take (re-released swimmers
+        start their clock at ``time + dt``).
+        """
+        count, dim = self.num_local, self.dim
+        samples = np.asarray(samples, dtype=np.float64)
+        if samples.shape != (3 * count, dim + self.master.vorticity.shape[1]):
+            raise ValueError(f"samples must have shape {(3 * count, dim + self.master.vorticity.shape[1])}, "
+                             f"got {samples.shape}")
+        for k, pop in enumerate(self.populations):
+            rows = samples[k * count:(k + 1) * count]
+            pop.velocity = rows[:, :dim]
+            pop.vorticity = rows[:, dim:]
+
+        master, slave, naive = self.populations
+        arrived_master = self._arrived(master)
+        arrived_naive = self._arrived(naive)
+        arrivals = self._arrivals(time, arrived_master, arrived_naive)
+
+        target_direction = self._target_direction(master)
+        distance = self._distance(master)
+        new_state = self.state_space.classify(master.vorticity, master.direction,
+                                              target_direction, self.omega_rms)
+        sensed = ~arrived_master
+        changed = sensed & (self.state >= 0) & (new_state != self.state)
+        reward = self._distance(slave) - distance
+
+        terminal = arrived_master & (self.state >= 0) & self.params.terminal_update
+        reported = changed | terminal
+        state_changes = StateChanges(
+            step=step,
+            swimmer_id=master.ids[reported].copy(),
+            previous_state=self.state[reported].copy(),
+            action=self.action[reported].copy(),
+            next_state=np.where(terminal, -1, new_state)[reported].astype(np.int64),
+            reward=reward[reported].copy(),
+            terminal=terminal[reported].copy(),
+        )
+
+        # Slaves restart from their master at every state change.
+        slave.copy_from(master, changed)
+        # New actions on a state change and for masters sensed for the first time.
+        choose = sensed & (changed | (self.state < 0))
+        self.state = np.where(sensed, new_state, -1)
+        if choose.any():
+            self.action[choose] = self._choose_actions(self.state[choose], master.ids[choose], step, q)
+
+        observation = Observation(step, time, master.ids, master.position.copy(),
+                                  master.direction.copy(), target_direction, master.velocity.copy(),
+                                  master.vorticity.copy(), self.state.copy())
+        master.control = self.state_space.control_direction(self.action, target_direction,
+                                                            master.vorticity)
+        slave.control = self._target_direction(slave)
+        naive.control = self._target_direction(naive)
+
+        # Re-release arrived swimmers; they sit still this step (sampled first at step + 1).
+        if arrived_master.any():
+            self._release(master, arrived_master, STREAM_MASTER_RELEASE, step, time + dt)
+            slave.copy_from(master, arrived_master)
+            self.action[arrived_master] = 0
+        if arrived_naive.any():
+            self._release(naive, arrived_naive, STREAM_NAIVE_RELEASE, step, time + dt)
+        return SenseResult(state_changes, arrivals, observation)
+
+    def set_control_directions(self, directions: np.ndarray) -> None:
+        """Impose the masters' control directions ô (external controller), (count, dim) unit vectors.
+
+        The directions are used as given (validated by the caller), so an
+        external naive controller reproduces the internal one bitwise.
+        """
+        directions = np.asarray(directions, dtype=np.float64)
+        if directions.shape != self.master.control.shape:
+            raise ValueError(f"control directions must have shape {self.master.control.shape}, "
+                             f"got {directions.shape}")
+        self.master.control = directions.copy()
+
+    def advance(self, dt: float) -> None:
+        """Integrate eqs. (3)–(4) of every swimmer over ``dt`` with the samples of :meth:`sense`.
+
+        The fluid velocity is integrated by second-order Adams–Bashforth on
+        its sampled history; the swimming term ``V_s p̂`` by the midpoint rule,
+        with ``p̂(t + dt/2)`` from the exact orientation flow over half a step,
+        so B = 0 swims exactly along ô and both parts are second order.
+        """
+        for pop in self.populations:
+            moving = ~pop.frozen[:, None]
+            half = swimmers.advance_orientation(pop.direction, pop.control, pop.vorticity, 0.5 * dt,
+                                                self.reorientation_time)
+            new_direction = swimmers.advance_orientation(half, pop.control, pop.vorticity, 0.5 * dt,
+                                                         self.reorientation_time)
+            advected = swimmers.advance_positions(pop.position, pop.velocity, pop.previous_velocity,
+                                                  pop.has_history, dt, self.previous_dt, self.length)
+            new_position = geometry.wrap(advected + (self.swim_speed * dt) * half, self.length)
+            pop.position = np.where(moving, new_position, pop.position)
+            pop.direction = np.where(moving, new_direction, pop.direction)
+            pop.previous_velocity = np.where(moving, pop.velocity, pop.previous_velocity)
+            pop.has_history |= moving[:, 0]
+            pop.frozen[:] = False
+        self.previous_dt = dt
+
+    # -- helpers ----------------------------------------------------------
+    def _target_direction(self, pop: _Population) -> np.ndarray:
+        return geometry.unit(geometry.minimum_image(pop.target - pop.position, self.length))
+
+    def _distance(self, pop: _Population) -> np.ndarray:
+        return geometry.torus_distance(pop.position, pop.target, self.length)
+
+    def _arrived(self, pop: _Population) -> np.ndarray:
+        return (self._distance(pop) < self.target_radius) & ~pop.frozen
+
+    def _arrivals(self, time: float, arrived_master: np.ndarray, arrived_naive: np.ndarray) -> Arrivals:
+        ids = np.concatenate([self.master.ids[arrived_master], self.naive.ids[arrived_naive]])
+        population = np.concatenate([np.full(arrived_master.sum(), MASTER, dtype=np.uint8),
+                                     np.full(arrived_naive.sum(), NAIVE, dtype=np.uint8)])
+        release = np.concatenate([self.master.release_time[arrived_master],
+                                  self.naive.release_time[arrived_naive]])
+        return Arrivals(ids, population, release, np.full(len(ids), float(time)))
+
+    def _choose_actions(self, states: np.ndarray, ids: np.ndarray, step: int,
+                        q: np.ndarray | None) -> np.ndarray:
+        if self.controller != "adversarial_q":
+            return np.zeros(len(states), dtype=np.int64)
+        if q is None:
+            raise ValueError("the adversarial_q controller needs the shared Q matrix")
+        u = random_streams.uniforms(self.seed, STREAM_EXPLORATION, ids, step, 2)
+        return epsilon_greedy(q, states, u[:, 0], u[:, 1], self.epsilon)
+
+    def _release(self, pop: _Population, mask: np.ndarray, stream: int, step: int,
+                 release_time: float) -> None:
+        ids = pop.ids[mask]
+        target, position, direction = swimmers.release(
+            random_streams.uniforms(self.seed, stream, ids, step, swimmers.RELEASE_UNIFORMS[self.dim]),
+            self.dim, self.length, self.release_distance)
+        pop.target[mask] = target
+        pop.position[mask] = position
+        pop.direction[mask] = direction
+        pop.release_time[mask] = release_time
+        pop.previous_velocity[mask] = 0.0
+        pop.has_history[mask] = False
+        pop.frozen[mask] = True
+        if pop is self.master:
+            self.state[mask] = -1

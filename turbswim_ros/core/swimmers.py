@@ -1,0 +1,335 @@
+"""Integration of the swimmer equations (3)–(4) of the paper, for a batch, in 2D and 3D.
+
+    dX/dt = u(X, t) + V_s p̂                                        (3)
+    dp̂/dt = (1/2B) [ô − (ô·p̂) p̂] + ½ ω × p̂                          (4)
+
+(Pedley & Kessler's gyrotactic swimmer with the gravity direction replaced by
+the control direction ô.) The flow is sampled once per flow step, at the
+swimmers' positions at the start of the step; u, ω and ô are then held fixed
+over the step.
+
+Positions: variable-step second-order Adams–Bashforth on the swimmer velocity
+``v = u(X) + V_s p̂`` (the velocity of the previous step is kept by the caller),
+
+    X_{n+1} = X_n + Δt [(1 + r/2) v_n − (r/2) v_{n−1}],   r = Δt / Δt_prev,
+
+and forward Euler on the first step after a (re)release, when there is no
+history. Orientation: Strang splitting (Strang 1968) of the two exactly
+solvable parts of eq. (4) with u, ω, ô frozen over the step,
+
+    p̂_{n+1} = A(Δt/2) ∘ R(Δt) ∘ A(Δt/2) p̂_n,
+
+where ``R(t)`` is the rigid rotation ``dp̂/dt = ½ ω × p̂`` (by the angle
+``|ω| t / 2`` about ω: a planar rotation in 2D, Rodrigues' formula in 3D) and
+``A(t)`` the exact alignment with a fixed ô, ``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]``,
+along which ``tan(θ/2)`` decays as ``exp(−t/2B)`` (θ the angle between p̂ and
+ô). The alignment is the outer operator so that B → 0 is continuous: B = 0
+gives p̂ = ô exactly, and B = ∞ leaves the pure rotation. Both parts preserve
+|p̂| = 1; the result is renormalised against round-off.
+
+Release and arrival (caption of the paper's trapping figure): targets uniform in the box, the
+swimmer placed at torus distance ``r₀`` (default L/3) from its target in a
+uniformly random direction, with a uniformly random p̂; it has arrived once
+its minimum-image distance to the target is below the target radius
+(default L/50). All randomness is passed in as uniforms
+(:mod:`turbswim_ros.core.random_streams`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from . import geometry
+from .params import ParameterError
+from .random_streams import unit_vectors
+
+__all__ = [
+    "RELEASE_UNIFORMS", "physical_controls", "swimmer_velocity", "advance_positions",
+    "advance_orientation", "instant_alignment", "rotate", "align", "release", "arrived",
+]
+
+#: Uniforms one release needs per swimmer: target (dim), placement direction, p̂ (dim − 1 each).
+RELEASE_UNIFORMS = {2: 2 + 1 + 1, 3: 3 + 2 + 2}
+
+
+def physical_controls(swim_speed_ratio: float, reorientation_ratio: float, u_rms: float,
+                      omega_rms: float) -> tuple[float, float]:
+    """``(V_s, B)`` from the dimensionless controls: ``V_s = Ṽ_s u_rms``, ``B = B̃ / ω_rms = B̃ τ_Ω``.
+
+    ``reorientation_ratio`` may be 0 (instant alignment) or ``inf`` (no alignment).
+    """
+    if not (math.isfinite(u_rms) and u_rms > 0 and math.isfinite(omega_rms) and omega_rms > 0):
+        raise ParameterError(f"u_rms and omega_rms must be positive and finite, "
+                             f"got u_rms={u_rms}, omega_rms={omega_rms}")
+    if not (math.isfinite(swim_speed_ratio) and swim_speed_ratio >= 0):
+        raise ParameterError(f"parameter 'swim_speed_ratio' = {swim_speed_ratio!r} is invalid: "
+                             "allowed [0, inf)")
+    if math.isnan(reorientation_ratio) or reorientation_ratio < 0:
+        raise ParameterError(f"parameter 'reorientation_ratio' = {reorientation_ratio!r} is invalid: "
+                             "allowed [0, inf]")
+    return float(swim_speed_ratio) * float(u_rms), float(reorientation_ratio) / float(omega_rms)
+
+
+def swimmer_velocity(flow_velocity: np.ndarray, direction: np.ndarray, swim_speed: float) -> np.ndarray:
+    """Right-hand side of eq. (3): ``u(X) + V_s p̂``, shape ``(count, dim)``."""
+    return np.asarray(flow_velocity, dtype=np.float64) + swim_speed * np.asarray(direction, dtype=np.float64)
+
+
+def advance_positions(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
+                      has_history: np.ndarray, dt: float, previous_dt: float,
+                      length: float) -> np.ndarray:
+    """One step of eq. (3): variable-step AB2 where ``has_history``, Euler elsewhere; wrapped.
+
+    ``velocity`` is ``u(X_n) + V_s p̂_n``; ``previous_velocity`` the same at
+    the previous step (ignored where ``has_history`` is false, and entirely
+    when ``previous_dt <= 0``).
+    """
+    position = np.asarray(position, dtype=np.float64)
+    velocity = np.asarray(velocity, dtype=np.float64)
+    history = np.asarray(has_history, dtype=bool)
+    if previous_dt > 0 and history.any():
+        half_ratio = 0.5 * dt / previous_dt
+        ab2 = (1.0 + half_ratio) * velocity - half_ratio * np.asarray(previous_velocity, dtype=np.float64)
+        increment = np.where(history[:, None], ab2, velocity)
+    else:
+        increment = velocity
+    return geometry.wrap(position + dt * increment, length)
+
+
+# Per-swimmer kernels. They index rows directly and select instead of
+# branching, so LLVM can vectorise the loop over swimmers; each swimmer's
+# arithmetic is the same in any batch (no fastmath), hence shard-independent.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _normalise(p: np.ndarray, i: int, dim: int) -> None:
+    norm = 0.0
+    for k in range(dim):
+        norm += p[i, k] * p[i, k]
+    inverse = 1.0 / math.sqrt(norm if norm > 0.0 else 1.0)
+    for k in range(dim):
+        p[i, k] *= inverse
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _sin_over(a: float) -> float:
+    """sin(a)/a, 1 at a = 0 (the only point where the quotient needs help)."""
+    return math.sin(a) / (a if a != 0.0 else 1.0) if a != 0.0 else 1.0
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _rotate(p: np.ndarray, w: np.ndarray, i: int, h: float, dim: int) -> None:
+    """In place: rotation of row i by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
+
+    2D (``w`` of width 1, the z component): planar rotation by ``ω h``. 3D:
+    Rodrigues, ``p cos a + (ω × p) sin(a)/|ω| + ω (ω·p)(1 − cos a)/|ω|²`` with
+    ``a = |ω| h``, ``sin(a)/|ω| = h·sin(a)/a`` and
+    ``(1 − cos a)/|ω|² = ½ h² (sin(a/2)/(a/2))²``, so ω → 0 needs no division.
+    """
+    if dim == 2:
+        angle = w[i, 0] * h
+        c, s = math.cos(angle), math.sin(angle)
+        x, y = p[i, 0], p[i, 1]
+        p[i, 0] = c * x - s * y
+        p[i, 1] = s * x + c * y
+        return
+    wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+    x, y, z = p[i, 0], p[i, 1], p[i, 2]
+    a = math.sqrt(wx * wx + wy * wy + wz * wz) * h
+    sin_term = h * _sin_over(a)
+    half = _sin_over(0.5 * a)
+    cos_term = 0.5 * h * h * half * half * (wx * x + wy * y + wz * z)
+    ca = math.cos(a)
+    p[i, 0] = ca * x + sin_term * (wy * z - wz * y) + cos_term * wx
+    p[i, 1] = ca * y + sin_term * (wz * x - wx * z) + cos_term * wy
+    p[i, 2] = ca * z + sin_term * (wx * y - wy * x) + cos_term * wz
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _align(p: np.ndarray, o: np.ndarray, i: int, q: float, dim: int) -> None:
+    """In place: exact flow of ``(1/2B)[ô − (ô·p̂)p̂]`` on row i, ``q = exp(−t/2B)`` (see :func:`align`)."""
+    c = 0.0
+    for k in range(dim):
+        c += o[i, k] * p[i, k]
+    q2 = q * q
+    denominator = (1.0 + c) + q2 * (1.0 - c)
+    finite = (q > 0.0) & (denominator > 0.0)
+    keep = q == 1.0  # B = ∞: identity, bit for bit
+    inverse = 1.0 / (denominator if finite else 1.0)
+    along = ((1.0 + c) - q2 * (1.0 - c)) * inverse
+    across = 2.0 * q * inverse
+    norm = 0.0
+    for k in range(dim):
+        v = along * o[i, k] + across * (p[i, k] - c * o[i, k])
+        norm += v * v
+    scale = 1.0 / math.sqrt(norm if norm > 0.0 else 1.0)
+    for k in range(dim):
+        v = (along * o[i, k] + across * (p[i, k] - c * o[i, k])) * scale
+        v = v if finite else o[i, k]
+        p[i, k] = p[i, k] if keep else v
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _rotate_kernel(p: np.ndarray, w: np.ndarray, t: float) -> None:
+    dim = p.shape[1]
+    for i in range(p.shape[0]):
+        _rotate(p, w, i, 0.5 * t, dim)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _align_kernel(p: np.ndarray, o: np.ndarray, q: np.ndarray) -> None:
+    dim = p.shape[1]
+    for i in range(p.shape[0]):
+        _align(p, o, i, q[i], dim)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, q: np.ndarray) -> None:
+    """Strang step A(dt/2) R(dt) A(dt/2), swimmer by swimmer, in place; q = exp(−dt/4B)."""
+    dim = p.shape[1]
+    for i in range(p.shape[0]):
+        _align(p, o, i, q[i], dim)
+        _rotate(p, w, i, 0.5 * dt, dim)
+        _normalise(p, i, dim)
+        _align(p, o, i, q[i], dim)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _alignment_factor_kernel(t: float, b: np.ndarray, q: np.ndarray) -> None:
+    for i in range(b.shape[0]):
+        q[i] = math.exp(-t / (2.0 * b[i])) if b[i] > 0.0 else 0.0
+
+
+def _alignment_factor(t: float, b: np.ndarray) -> np.ndarray:
+    """q = exp(−t/2B) per swimmer: 0 for B = 0, exactly 1 for B = ∞, without dividing by zero.
+
+    The same compiled expression serves a shared B (one evaluation, the usual
+    case) and per-swimmer B, so a swimmer's q never depends on its batch.
+    """
+    if b.size and np.all(b == b[0]):
+        one = np.empty(1)
+        _alignment_factor_kernel(t, b[:1], one)
+        return np.full(b.shape, one[0])
+    q = np.empty(b.shape)
+    _alignment_factor_kernel(t, b, q)
+    return q
+
+
+def _orientation_inputs(direction, vorticity=None, control_direction=None, reorientation_time=None):
+    p = np.array(direction, dtype=np.float64, order="C", copy=True)
+    if p.ndim != 2 or p.shape[1] not in (2, 3):
+        raise ValueError(f"directions must have shape (count, 2|3), got {p.shape}")
+    out = [p]
+    if vorticity is not None:
+        w = np.ascontiguousarray(vorticity, dtype=np.float64)
+        if w.shape != (p.shape[0], 1 if p.shape[1] == 2 else 3):
+            raise ValueError(f"vorticity must have shape {(p.shape[0], 1 if p.shape[1] == 2 else 3)} "
+                             f"for {p.shape[1]}D directions, got {w.shape}")
+        out.append(w)
+    if control_direction is not None:
+        o = np.ascontiguousarray(control_direction, dtype=np.float64)
+        if o.shape != p.shape:
+            raise ValueError(f"control directions must have shape {p.shape}, got {o.shape}")
+        out.append(o)
+    if reorientation_time is not None:
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(reorientation_time, dtype=np.float64),
+                                                 (p.shape[0],)))
+        if np.isnan(b).any() or (b < 0).any():
+            raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
+        out.append(b)
+    return out
+
+
+def rotate(direction: np.ndarray, vorticity: np.ndarray, t: float) -> np.ndarray:
+    """Exact flow of ``dp̂/dt = ½ ω × p̂`` over time ``t``: rotation by ``|ω| t/2`` about ω.
+
+    2D: ``vorticity`` is ``(count, 1)`` (the z component) and p̂ turns
+    counter-clockwise by ``ω t/2`` in the plane. 3D: Rodrigues' formula
+    ``p' = p cos a + (k × p) sin a + k (k·p)(1 − cos a)`` with ``k = ω/|ω|``,
+    ``a = |ω| t/2``, evaluated without dividing by |ω|.
+    """
+    p, w = _orientation_inputs(direction, vorticity)
+    _rotate_kernel(p, w, float(t))
+    return p
+
+
+def align(direction: np.ndarray, control_direction: np.ndarray, t: float,
+          reorientation_time: np.ndarray | float) -> np.ndarray:
+    """Exact flow of ``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]`` over time ``t`` for a fixed unit ô.
+
+    With ``c = ô·p̂`` and ``q = exp(−t/2B)``, ``tan(θ/2) → q tan(θ/2)`` gives
+    ``p' = [((1 + c) − q²(1 − c)) ô + 2q (p̂ − c ô)] / ((1 + c) + q²(1 − c))``,
+    which needs no angle and no division by sin θ. ``q = 0`` (B = 0, or an
+    alignment so fast that q underflows) gives ``p' = ô`` exactly, the
+    antiparallel case included; B = ∞ (q = 1) leaves p̂ bit for bit; the
+    exactly antiparallel p̂ = −ô with B > 0 is the (unstable) fixed point of
+    the equation and is kept.
+    """
+    p, o, b = _orientation_inputs(direction, control_direction=control_direction,
+                                  reorientation_time=reorientation_time)
+    _align_kernel(p, o, _alignment_factor(float(t), b))
+    return p
+
+
+def instant_alignment(direction: np.ndarray, control_direction: np.ndarray,
+                      reorientation_time: np.ndarray | float) -> np.ndarray:
+    """p̂ after a change of ô at an instant: ``ô`` where B = 0, p̂ unchanged elsewhere.
+
+    B = 0 means p̂ = ô at once, so a swimmer that has just been given a new ô
+    already swims along it during the step that follows (otherwise its first
+    position step would use the stale p̂). Call it after choosing ô and before
+    forming the velocity ``u + V_s p̂`` of :func:`advance_positions`.
+    """
+    p = np.asarray(direction, dtype=np.float64)
+    b = np.broadcast_to(np.asarray(reorientation_time, dtype=np.float64), (p.shape[0],))
+    return np.where((b == 0.0)[:, None], np.asarray(control_direction, dtype=np.float64), p)
+
+
+def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
+                        vorticity: np.ndarray, dt: float,
+                        reorientation_time: np.ndarray | float) -> np.ndarray:
+    """One step of eq. (4) by the Strang splitting ``A(dt/2) R(dt) A(dt/2)`` (module docstring).
+
+    ``direction``, ``control_direction``: ``(count, dim)`` unit vectors;
+    ``vorticity``: ``(count, 1)`` in 2D, ``(count, 3)`` in 3D;
+    ``reorientation_time``: B, scalar or ``(count,)``, ``0 <= B <= inf``.
+    Returns new unit vectors (the inputs are not modified); B = 0 gives ``ô``
+    exactly. One numba loop over swimmers (per-swimmer arithmetic only, so
+    the result of a swimmer does not depend on the batch).
+    """
+    p, w, o, b = _orientation_inputs(direction, vorticity, control_direction, reorientation_time)
+    _orientation_kernel(p, o, w, float(dt), _alignment_factor(0.5 * float(dt), b))
+    return p
+
+
+def release(uniforms: np.ndarray, dim: int, length: float,
+            release_distance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Targets, positions and swimming directions of newly released swimmers.
+
+    ``uniforms``: ``(count, RELEASE_UNIFORMS[dim])`` in ``[0, 1)``; columns
+    ``[0, dim)`` place the target uniformly in the box, the next ``dim − 1``
+    give the direction from target to swimmer (uniform on the circle/sphere),
+    the last ``dim − 1`` give p̂. The swimmer sits at ``release_distance``
+    from its target, which is also its torus (minimum-image) distance because
+    ``release_distance <= L/2``. Returns ``(target, position, direction)``.
+    """
+    u = np.asarray(uniforms, dtype=np.float64)
+    if dim not in RELEASE_UNIFORMS or u.ndim != 2 or u.shape[1] != RELEASE_UNIFORMS[dim]:
+        raise ValueError(f"release in {dim}D needs uniforms of shape (count, {RELEASE_UNIFORMS.get(dim)}), "
+                         f"got {u.shape}")
+    if not 0.0 <= release_distance <= 0.5 * length:
+        raise ValueError(f"release_distance must lie in [0, L/2] = [0, {0.5 * length}] so that it is "
+                         f"the torus distance, got {release_distance}")
+    k = dim - 1
+    target = geometry.wrap(u[:, :dim] * length, length)
+    offset = release_distance * unit_vectors(u[:, dim:dim + k], dim)
+    position = geometry.wrap(target + offset, length)
+    direction = unit_vectors(u[:, dim + k:], dim)
+    return target, position, direction
+
+
+def arrived(position: np.ndarray, target: np.ndarray, length: float,
+            target_radius: float) -> np.ndarray:
+    """Arrival test ``|X − X_T| < r`` with the minimum-image distance: bool ``(count,)``."""
+    return geometry.torus_distance(position, target, length) < target_radius

@@ -1,0 +1,67 @@
+"""Run folders: the resolved parameters, arrivals, Q history and flow diagnostics of a run.
+
+A run folder is what a user keeps from a run of the in-process engine (and,
+with the MCAP log beside it, of the node graph): ``params.yaml`` (every
+resolved parameter, so the run can be repeated), ``arrivals.csv``,
+``q_history.npz``, ``flow_diagnostics.csv`` and ``summary.json``/``summary.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+
+def make_run_folder(output: str | Path, name: str) -> Path:
+    """Create ``output/name`` (``name-2``, ``name-3``... if it exists) and return it."""
+    base = Path(output)
+    base.mkdir(parents=True, exist_ok=True)
+    folder, k = base / name, 1
+    while folder.exists():
+        k += 1
+        folder = base / f"{name}-{k}"
+    folder.mkdir()
+    return folder
+
+
+def write_params(folder: Path, sections: Mapping[str, Mapping[str, Any]]) -> Path:
+    """Write the resolved parameters of every section as YAML."""
+    import yaml
+
+    path = folder / "params.yaml"
+    plain = {s: {k: _plain(v) for k, v in values.items()} for s, values in sections.items()}
+    path.write_text(yaml.safe_dump(plain, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def write_table(path: Path, rows: Iterable[Mapping[str, Any]]) -> Path:
+    """Write dict rows as CSV (columns from the first row)."""
+    rows = list(rows)
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        if rows:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows({k: _plain(v) for k, v in r.items()} for r in rows)
+    return path
+
+
+def write_json(path: Path, data: Mapping[str, Any]) -> Path:
+    path.write_text(json.dumps(_plain(data), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars/arrays to plain Python for YAML/JSON."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
