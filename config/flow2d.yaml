@@ -7,7 +7,7 @@ flow:
   alpha: 0.05
   forcing_k_min: 3.0
   forcing_k_max: 5.0
-  forcing_power: 0.08
+  forcing_power: 0.04
   forcing_correlation_time: 0.05
   cfl: 0.5
   dt_max: 0.01

@@ -69,6 +69,16 @@ def test_velocity_is_divergence_free_and_its_curl_is_the_vorticity():
         "sampling fields are [u_x, u_y, ω], C-contiguous"
 
 
+def test_sample_at_grid_points_returns_the_sampling_fields():
+    flow = Flow({"n": 32, "seed": 1})
+    rng = np.random.default_rng(0)
+    index = rng.integers(0, 32, size=(20, 2))
+    samples = flow.sample(index * flow.grid.dx + flow.length * rng.integers(-1, 2, size=(20, 1)))
+    expected = flow.sampling_fields()[:, index[:, 0], index[:, 1]].T
+    assert samples.shape == (20, 3) and np.allclose(samples, expected, rtol=0, atol=1e-12), \
+        "sample() at (periodic images of) grid points must return [u_x, u_y, ω] there"
+
+
 def test_cfl_time_step_obeys_courant_bound_and_cap():
     flow = Flow({"n": 64, "cfl": 0.4, "dt_max": 0.05})
     speed = np.sqrt(np.sum(flow.velocity() ** 2, axis=0)).max()

@@ -70,7 +70,7 @@ def test_forced_flow_is_divergence_free_and_injects_exactly_epsilon():
     work = np.sum(g.weight * np.sum((u.conj() * force).real, axis=0)) / g.normalisation**2
     assert work == pytest.approx(eps, rel=1e-12) and flow.diagnostics()["injection_rate"] == eps, \
         "constant-power forcing must inject exactly ε: ⟨u·f⟩ = ε"
-    assert np.all(force[:, g.k2 > 2.0**2 + 1e-9] == 0), "forcing only at large scales |k| <= k_f"
+    assert np.all(force[:, g.k2 > 3.0**2 + 1e-9] == 0), "forcing only at large scales |k| <= k_f"
 
 
 def test_sampling_fields_are_velocity_and_vorticity():

@@ -11,7 +11,7 @@ L = 2.0 * np.pi
 
 
 def test_wrap_lands_in_the_half_open_box():
-    x = np.array([-1e-20, -L, 0.0, L, 3.5 * L, -7.25 * L, L - 1e-15, 1e300 * 0 + 12.0])
+    x = np.array([-1e-20, -L, 0.0, L, 3.5 * L, -7.25 * L, L - 1e-15, 12.0])
     w = geometry.wrap(x, L)
     assert np.all((w >= 0) & (w < L)), "wrapped positions must lie in [0, L)"
     assert w[0] == 0.0, "a tiny negative position rounds onto L and must become 0, not L"

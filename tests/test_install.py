@@ -54,9 +54,11 @@ def test_installed_executables_are_exactly_the_scripts(ros_built):
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.name for p in SCRIPTS])
 def test_script_names_its_module(script):
     match = SCRIPT_RE.search(script.read_text())
-    assert match, f"scripts/{script.name} must be 'from turbswim_ros.(nodes|cli).<name> import main; main()'"
+    assert match, f"scripts/{script.name} must be 'from turbswim_ros.(nodes|cli).<name> import main' + 'sys.exit(main())'"
     assert match.group(2) == script.name, \
         f"scripts/{script.name} starts turbswim_ros.{match.group(1)}.{match.group(2)}: executable and module names differ"
+    assert re.search(r"^sys\.exit\(main\(\)\)$", script.read_text(), re.MULTILINE), \
+        f"scripts/{script.name} must end with sys.exit(main()) so that main's exit status is the process's"
     module = REPO_ROOT / "turbswim_ros" / match.group(1) / f"{match.group(2)}.py"
     assert module.is_file(), f"scripts/{script.name} needs {module.relative_to(REPO_ROOT)}"
 

@@ -136,7 +136,7 @@ def test_alignment_follows_the_exact_half_angle_law(dim):
                                rtol=1e-7, err_msg="tan(θ/2) must decay as exp(−t/2B)")
 
 
-def _strang_error(dim, num_steps, p0, o, w, b, total, reference):
+def _strang_error(num_steps, p0, o, w, b, total, reference):
     p = p0
     for _ in range(num_steps):
         p = swimmers.advance_orientation(p, o, w, total / num_steps, b)
@@ -161,7 +161,7 @@ def test_orientation_splitting_is_second_order(dim):
     p3 = np.hstack([p0, np.zeros((count, 1))]) if dim == 2 else p0
     sol = solve_ivp(rhs, (0, total), p3.ravel(), method="DOP853", rtol=1e-13, atol=1e-13)
     reference = sol.y[:, -1].reshape(count, 3)[:, :dim]
-    errors = [_strang_error(dim, n, p0, o, w, b, total, reference) for n in (20, 40, 80)]
+    errors = [_strang_error(n, p0, o, w, b, total, reference) for n in (20, 40, 80)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 1.8) & (orders < 2.3)), \
         f"the Strang splitting of eq. (4) must converge at order 2 (errors {errors}, orders {orders})"

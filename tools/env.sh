@@ -23,6 +23,12 @@ export PATH=$venv/bin:$PATH
 export AMENT_PREFIX_PATH=$venv
 export CMAKE_PREFIX_PATH=$venv
 unset COLCON_PREFIX_PATH PYTHONHOME
+# Do not start in the middle of a build of this checkout (tools/build.sh).
+if [ -e "$root/.ws/.build.lock" ]; then
+    exec 9<"$root/.ws/.build.lock"
+    flock -s 9
+    exec 9<&-
+fi
 if [ -f "$root/.ws/install/setup.bash" ]; then
     # colcon's scripts read unset variables; they are not written for `set -u`.
     # shellcheck disable=SC1091

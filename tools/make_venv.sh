@@ -24,6 +24,8 @@ if [ ! -x "$venv/bin/python" ]; then
     echo "make_venv: creating $venv with $python ($version)"
     "$python" -m venv "$venv"
 fi
+# (The filter drops pip's notes about this machine's local indexes lacking a package.)
 "$venv/bin/python" -m pip install --quiet \
-    -r "$root/requirements/ros2-kilted.txt" -c "$root/requirements/constraints.txt"
+    -r "$root/requirements/ros2-kilted.txt" -c "$root/requirements/constraints.txt" 2>&1 \
+    | { grep -v "^WARNING: Location 'file://.*' is ignored: it is neither a file nor a directory.$" || true; }
 echo "make_venv: $venv has the packages of requirements/ros2-kilted.txt"

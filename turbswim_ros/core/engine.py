@@ -19,6 +19,9 @@ A run file (YAML) has the sections ``run``, ``flow``, ``swimmers``,
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -38,8 +41,14 @@ RUN_PARAMETERS = (
     Parameter("seed", 1, "run seed: flow forcing, arbitration and swimmer streams derive from it",
               kind="int", low=0),
     Parameter("duration", 50.0, "length of the run in units of τ_Ω = 1/ω_rms", low=0.0, low_open=True),
-    Parameter("flow_state", "", "saved statistically steady flow to start from (.npz); empty: start "
-              "from the flow section's initial condition", kind="str"),
+    Parameter("flow_state", "", "saved statistically steady flow to start from (.npz); 'auto': spun "
+              "up once from the flow section (spinup_time, then spinup_average) and cached in "
+              "cache_dir; empty: start from the flow section's initial condition", kind="str"),
+    Parameter("spinup_time", 40.0, "with flow_state 'auto': time to reach the statistically steady "
+              "state before averaging", unit="time", low=0.0),
+    Parameter("spinup_average", 20.0, "with flow_state 'auto': averaging window of the reference "
+              "statistics (u_rms, ω_rms set V_s and B)", unit="time", low=0.0, low_open=True),
+    Parameter("cache_dir", "cache", "folder of spun-up flows (flow_state 'auto')", kind="str"),
     Parameter("num_shards", 1, "number of swimmer shards run in-process (results do not depend on it)",
               kind="int", low=1),
     Parameter("diagnostics_interval", 200, "steps between recorded flow diagnostics", kind="int", low=1),
@@ -58,6 +67,75 @@ def split_seeds(seed: int) -> dict[str, Any]:
         "arbitration": np.random.Generator(np.random.PCG64(arbitration_seq)),
         "swimmers": int(swimmer_seq.generate_state(1, np.uint64)[0] >> np.uint64(1)),
     }
+
+
+def cached_flow_path(flow_section: Mapping[str, Any], run: Mapping[str, Any]) -> Path:
+    """Where the spun-up flow of these flow parameters and spin-up times is cached."""
+    values = Flow.resolve_parameters(flow_section)
+    key = json.dumps({"flow": values, "spinup_time": run["spinup_time"],
+                      "spinup_average": run["spinup_average"]}, sort_keys=True)
+    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
+    return Path(run["cache_dir"]) / f"flow{values['dimension']}d_n{values['n']}_{digest}.npz"
+
+
+def spin_up(flow_section: Mapping[str, Any], run: Mapping[str, Any], path: Path,
+            progress: Callable[[str], None] | None = None) -> Path:
+    """Spin a flow up to its statistically steady state, measure its statistics, save it to ``path``.
+
+    The forcing stream of a spin-up comes from the flow section's own ``seed``
+    (not the run seed), so every run with these flow parameters shares it.
+    The file is written under a temporary name and renamed, so concurrent
+    runs never read a half-written flow.
+    """
+    flow = Flow(flow_section)
+    say = progress or (lambda text: None)
+    say(f"spinning up a {flow.dim}D flow of {flow.n}^{flow.dim} for t = {run['spinup_time']:g}, "
+        f"then averaging over {run['spinup_average']:g} (cached in {path})")
+    report_every = max(run["spinup_time"] + run["spinup_average"], 1e-9) / 10
+    next_report = [flow.time + report_every]
+
+    def report(f: Flow) -> None:
+        if f.time >= next_report[0]:
+            d = f.diagnostics()
+            say(f"  spin-up t = {f.time:8.2f}: u_rms = {d['u_rms']:.4g}, ω_rms = {d['omega_rms']:.4g}, "
+                f"R_λ = {d['reynolds_lambda']:.4g}")
+            next_report[0] += report_every
+
+    flow.run(run["spinup_time"], report)
+    stats = flow.measure_reference_statistics(run["spinup_average"], callback=report)
+    say(f"  reference statistics: u_rms = {stats['u_rms']:.4g}, ω_rms = {stats['omega_rms']:.4g}, "
+        f"R_λ = {stats['reynolds_lambda']:.4g}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.stem}.{os.getpid()}.npz")
+    flow.save(partial)
+    os.replace(partial, path)
+    return path
+
+
+def build_flow(flow_section: Mapping[str, Any], run: Mapping[str, Any], rng: np.random.Generator,
+               progress: Callable[[str], None] | None = None) -> Flow:
+    """The run's flow, as both the engine and the flow_solver node build it.
+
+    ``run.flow_state``: a saved flow (loaded, flow section as overrides),
+    ``'auto'`` (spun up once and cached, see :func:`spin_up`), or empty (the
+    flow section's initial condition). The forcing draws from ``rng`` from
+    then on.
+    """
+    state = run["flow_state"]
+    if state == "auto":
+        path = cached_flow_path(flow_section, run)
+        if not path.exists():
+            spin_up(flow_section, run, path, progress)
+        state = str(path)
+    if state:
+        if not Path(state).exists():
+            raise ParameterError(f"parameter 'run.flow_state' = {state!r} is invalid: no such file "
+                                 "(use 'auto' to spin one up)")
+        flow = Flow.load(state, overrides=flow_section)
+    else:
+        flow = Flow(flow_section, rng=rng)
+    flow.rng = rng
+    return flow
 
 
 def validate_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -91,6 +169,7 @@ class Engine:
     config: Mapping[str, Any]
     flow: Flow | None = None
     progress: Callable[["Engine"], None] | None = None
+    messages: Callable[[str], None] | None = None
     flow_diagnostics: list[dict[str, float]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -98,10 +177,8 @@ class Engine:
         self.run_params = resolve(RUN_PARAMETERS, sections["run"], section="run")
         seeds = split_seeds(self.run_params.seed)
         if self.flow is None:
-            if self.run_params.flow_state:
-                self.flow = Flow.load(self.run_params.flow_state, overrides=sections["flow"])
-            else:
-                self.flow = Flow(sections["flow"], rng=seeds["flow"])
+            self.flow = build_flow(sections["flow"], self.run_params.as_dict(), seeds["flow"],
+                                   self.messages)
         self.flow.rng = seeds["flow"]
         stats = getattr(self.flow, "reference_statistics", None) or self.flow.diagnostics()
         self.u_rms, self.omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])

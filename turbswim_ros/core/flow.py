@@ -69,14 +69,14 @@ class Flow:
                   unit="2π/L", low=1.0),
         Parameter("forcing_k_max", 5.0, "2D: highest forced wavenumber |k| of the random band forcing",
                   unit="2π/L", low=1.0),
-        Parameter("forcing_power", 0.08, "2D: nominal energy injection rate P of the band forcing "
+        Parameter("forcing_power", 0.04, "2D: nominal energy injection rate P of the band forcing "
                   "(white-noise limit; the measured rate is the diagnostic injection_rate)",
                   unit="length²/time³", low=0.0),
         Parameter("forcing_correlation_time", 0.05, "2D: Ornstein–Uhlenbeck correlation time τ_f "
                   "of the band forcing", unit="time", low=0.0, low_open=True),
-        Parameter("injection_rate", 0.02, "3D: constant energy injection rate ε at |k| <= injection_k_max",
+        Parameter("injection_rate", 0.004, "3D: constant energy injection rate ε at |k| <= injection_k_max",
                   unit="length²/time³", low=0.0),
-        Parameter("injection_k_max", 2.0, "3D: forced shells 0 < |k| <= injection_k_max",
+        Parameter("injection_k_max", 3.0, "3D: forced shells 0 < |k| <= injection_k_max",
                   unit="2π/L", low=1.0),
         Parameter("cfl", 0.5, "Courant number: dt <= cfl·Δx / max|u| (3D default 0.3)",
                   low=0.0, high=2.0, low_open=True),

@@ -8,44 +8,144 @@ Cartesian component is reduced to ``[−L/2, L/2)``. The torus distance is the
 Euclidean norm of that vector, and ``T̂`` (the paper's unit vector from the
 swimmer to its target) is its direction. A component exactly ``L/2`` apart is
 mapped to ``−L/2`` (half-open interval), so the choice is deterministic.
+
+Implementation. The scalar rules live in small numba functions
+(:func:`wrap_one`, :func:`minimum_image_one`, :func:`separation_row`) that
+the swimmer kernels (:mod:`.swimmers`, :mod:`.shard`) inline into their own
+loops; the public array functions below are thin loops over the same
+functions, so a position wrapped inside a fused kernel is bitwise the
+position :func:`wrap` returns. No ``fastmath``: a swimmer's numbers never
+depend on the batch it is computed in. The norm adds the squared components
+in axis order, ``(d₀² + d₁²) + d₂²``, as ``numpy.linalg.norm`` does.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
-__all__ = ["wrap", "minimum_image", "torus_separation", "torus_distance", "unit"]
+__all__ = ["wrap", "minimum_image", "torus_separation", "torus_distance", "unit",
+           "wrap_one", "minimum_image_one", "separation_row"]
 
 
-def wrap(x: np.ndarray, length: float) -> np.ndarray:
-    """Positions mapped into the box ``[0, length)``, componentwise.
+@numba.njit(cache=True, inline="always")
+def wrap_one(x: float, length: float) -> float:
+    """``x`` mapped into ``[0, length)``: ``x mod length`` (sign of the divisor), never ``length``.
 
-    ``np.mod`` can round a tiny negative value up to exactly ``length``;
-    such values are set to 0 so the result is always strictly inside.
+    A value already strictly inside is returned as is (the modulo would not
+    change it); the modulo can round a tiny negative value up to exactly
+    ``length``, which becomes 0 so the result is always strictly inside.
     """
-    x = np.asarray(x, dtype=np.float64)
-    wrapped = np.mod(x, length)
-    return np.where(wrapped >= length, 0.0, wrapped)
+    if 0.0 < x < length:
+        return x
+    wrapped = x % length
+    return 0.0 if wrapped >= length else wrapped
 
 
-def minimum_image(d: np.ndarray, length: float) -> np.ndarray:
-    """The periodic image of separation ``d`` with every component in ``[−L/2, L/2)``."""
-    d = np.asarray(d, dtype=np.float64)
+@numba.njit(cache=True, inline="always")
+def minimum_image_one(d: float, length: float) -> float:
+    """The periodic image of one separation component in ``[−L/2, L/2)``."""
     half = 0.5 * length
     image = d - length * np.floor(d / length + 0.5)
     # Round-off in the line above can land a hair outside the half-open interval.
-    image = np.where(image >= half, image - length, image)
-    return np.where(image < -half, image + length, image)
+    if image >= half:
+        image -= length
+    if image < -half:
+        image += length
+    return image
+
+
+@numba.njit(cache=True, inline="always")
+def separation_row(a: np.ndarray, b: np.ndarray, i: int, length: float, out: np.ndarray) -> float:
+    """Minimum-image vector from ``a[i]`` to ``b[i]`` written to ``out[:dim]``; returns its norm."""
+    norm2 = 0.0
+    for k in range(a.shape[1]):
+        d = minimum_image_one(b[i, k] - a[i, k], length)
+        out[k] = d
+        norm2 += d * d
+    return math.sqrt(norm2)
+
+
+@numba.njit(cache=True)
+def _wrap_kernel(x: np.ndarray, length: float, out: np.ndarray) -> None:
+    for i in range(x.shape[0]):
+        out[i] = wrap_one(x[i], length)
+
+
+@numba.njit(cache=True)
+def _minimum_image_kernel(d: np.ndarray, length: float, out: np.ndarray) -> None:
+    for i in range(d.shape[0]):
+        out[i] = minimum_image_one(d[i], length)
+
+
+@numba.njit(cache=True)
+def _separation_kernel(a: np.ndarray, b: np.ndarray, length: float, separation: np.ndarray,
+                       distance: np.ndarray) -> None:
+    for i in range(a.shape[0]):
+        distance[i] = separation_row(a, b, i, length, separation[i])
+
+
+@numba.njit(cache=True)
+def _unit_kernel(v: np.ndarray, fallback: np.ndarray, use_fallback: bool, out: np.ndarray) -> None:
+    for i in range(v.shape[0]):
+        norm2 = 0.0
+        for k in range(v.shape[1]):
+            norm2 += v[i, k] * v[i, k]
+        norm = math.sqrt(norm2)
+        for k in range(v.shape[1]):
+            if norm > 0.0:
+                out[i, k] = v[i, k] / norm
+            else:
+                out[i, k] = fallback[i, k] if use_fallback else v[i, k] / 1.0
+
+
+def _flat(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
+
+
+def wrap(x: np.ndarray, length: float) -> np.ndarray:
+    """Positions mapped into the box ``[0, length)``, componentwise (any shape)."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.empty(x.shape)
+    _wrap_kernel(_flat(x), float(length), out.reshape(-1))
+    return out
+
+
+def minimum_image(d: np.ndarray, length: float) -> np.ndarray:
+    """The periodic image of separation ``d`` with every component in ``[−L/2, L/2)`` (any shape)."""
+    d = np.asarray(d, dtype=np.float64)
+    out = np.empty(d.shape)
+    _minimum_image_kernel(_flat(d), float(length), out.reshape(-1))
+    return out
+
+
+def _rows(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    return np.ascontiguousarray(x.reshape(-1, x.shape[-1]) if x.ndim else x.reshape(1, 1))
+
+
+def _separation(a: np.ndarray, b: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, tuple]:
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    shape = a.shape
+    ra, rb = _rows(a), _rows(b)
+    separation = np.empty(ra.shape)
+    distance = np.empty(ra.shape[0])
+    _separation_kernel(ra, rb, float(length), separation, distance)
+    return separation, distance, shape
 
 
 def torus_separation(a: np.ndarray, b: np.ndarray, length: float) -> np.ndarray:
     """Minimum-image vector from ``a`` to ``b`` (``(count, dim)``)."""
-    return minimum_image(np.asarray(b, dtype=np.float64) - np.asarray(a, dtype=np.float64), length)
+    separation, _, shape = _separation(a, b, length)
+    return separation.reshape(shape)
 
 
 def torus_distance(a: np.ndarray, b: np.ndarray, length: float) -> np.ndarray:
     """Minimum-image (torus) distance between rows of ``a`` and ``b``: shape ``(count,)``."""
-    return np.linalg.norm(torus_separation(a, b, length), axis=-1)
+    _, distance, shape = _separation(a, b, length)
+    return distance.reshape(shape[:-1])
 
 
 def unit(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
@@ -56,9 +156,11 @@ def unit(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
     Nothing is divided by zero and no warning is raised.
     """
     v = np.asarray(v, dtype=np.float64)
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    positive = norm > 0.0
-    result = v / np.where(positive, norm, 1.0)
+    rows = _rows(v)
+    out = np.empty(rows.shape)
     if fallback is None:
-        return result
-    return np.where(positive, result, np.broadcast_to(np.asarray(fallback, dtype=np.float64), v.shape))
+        _unit_kernel(rows, rows, False, out)
+    else:
+        fb = _rows(np.broadcast_to(np.asarray(fallback, dtype=np.float64), v.shape))
+        _unit_kernel(rows, fb, True, out)
+    return out.reshape(v.shape)

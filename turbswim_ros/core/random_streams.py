@@ -14,8 +14,8 @@ SplitMix64 finaliser (Steele, Lea & Flood, "Fast splittable pseudorandom
 number generators", OOPSLA 2014; the ``mix64`` variant of Stafford), a
 bijection of 64-bit words with full avalanche. For a fixed prefix of the key,
 distinct values of the next word give distinct states, so no two keys that
-differ in one word collide. Everything is vectorised numpy ``uint64``
-arithmetic (wrapping multiplication), with no state anywhere.
+differ in one word collide. The hash is a numba loop over swimmers in
+``uint64`` arithmetic (wrapping multiplication), with no state anywhere.
 
 Streams. ``stream`` names one purpose, and populations are kept apart by
 using a different stream for each (see :func:`stream_key`); the constants
@@ -25,6 +25,7 @@ made before the first step); it is reduced modulo 2^64 like ``seed``.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["RELEASE", "EXPLORATION", "stream_key", "uniforms", "unit_vectors"]
@@ -50,19 +51,32 @@ def stream_key(purpose: int, population: int) -> int:
     return int(purpose) * 256 + int(population)
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """SplitMix64 finaliser: a bijective 64-bit mixer (arrays only, so uint64 wraps silently)."""
+# The hash in numba: every operand is uint64 (the constants above are frozen
+# as uint64 globals), so products wrap modulo 2^64 exactly like numpy's.
+@numba.njit(cache=True, inline="always")
+def _mix(z):
+    """SplitMix64 finaliser: a bijective 64-bit mixer."""
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
-def _absorb(state: np.ndarray, word: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True, inline="always")
+def _absorb(state, word):
     return _mix((state ^ word) + _GOLDEN)
 
 
-def _word(value: int) -> np.ndarray:
-    return np.array([int(value) & _MASK], dtype=np.uint64)
+@numba.njit(cache=True)
+def _uniforms_kernel(prefix, ids, step_word, out):
+    """``out[i, k] = (absorb(absorb(absorb(prefix, id_i), step), k) >> 11) · 2^-53``."""
+    for i in range(ids.shape[0]):
+        state = _absorb(_absorb(prefix, ids[i]), step_word)
+        for k in range(out.shape[1]):
+            out[i, k] = np.float64(_absorb(state, np.uint64(k)) >> _S11) * _TWO_M53
+
+
+def _word(value: int) -> np.uint64:
+    return np.uint64(int(value) & _MASK)
 
 
 def _ids_as_words(swimmer_ids: np.ndarray) -> np.ndarray:
@@ -70,12 +84,18 @@ def _ids_as_words(swimmer_ids: np.ndarray) -> np.ndarray:
     if ids.ndim != 1:
         raise ValueError(f"swimmer_ids must be one-dimensional, got shape {ids.shape}")
     if ids.dtype == np.uint64:
-        return ids
+        return np.ascontiguousarray(ids)
     if ids.size and not np.issubdtype(ids.dtype, np.integer):
         raise ValueError(f"swimmer_ids must be integers, got dtype {ids.dtype}")
     if ids.size and ids.min() < 0:
         raise ValueError("swimmer ids must be non-negative")
     return ids.astype(np.uint64)
+
+
+@numba.njit(cache=True)
+def _prefix(seed_word, stream_word):
+    """The hash state after absorbing ``seed`` and ``stream`` (the same for every swimmer)."""
+    return _absorb(_mix(seed_word + _GOLDEN), stream_word)
 
 
 def uniforms(seed: int, stream: int, swimmer_ids: np.ndarray, step: int, count: int) -> np.ndarray:
@@ -87,11 +107,9 @@ def uniforms(seed: int, stream: int, swimmer_ids: np.ndarray, step: int, count: 
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
     ids = _ids_as_words(swimmer_ids)
-    state = _absorb(_absorb(_mix(_word(seed) + _GOLDEN), _word(stream)), ids)
-    state = _absorb(state, _word(step))
-    index = np.arange(count, dtype=np.uint64)
-    bits = _absorb(state[:, None], index[None, :])
-    return (bits >> _S11).astype(np.float64) * _TWO_M53
+    out = np.empty((ids.shape[0], int(count)), dtype=np.float64)
+    _uniforms_kernel(np.uint64(_prefix(_word(seed), _word(stream))), ids, _word(step), out)
+    return out
 
 
 def unit_vectors(u: np.ndarray, dim: int) -> np.ndarray:

@@ -157,9 +157,11 @@ def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
     The result is exact at grid points and for fields linear within a cell,
     and bitwise independent of how positions are batched.
 
-    ``parallel=True`` spreads the swimmers over numba's threads (about 2×
-    faster on two idle cores, same numbers bitwise); the default is serial,
-    because shards running as separate processes already share the cores.
+    ``parallel=True`` spreads the swimmers over numba's threads (same numbers
+    bitwise): about 2× faster on two idle cores, but several times slower
+    when the other core is busy (measured 8–16 ms against 1.1 ms serial, 2D,
+    30,000 swimmers). The default is serial, because shards running as
+    separate processes, and the flow's FFT threads, already share the cores.
     """
     fields = np.ascontiguousarray(fields, dtype=np.float64)
     positions = np.ascontiguousarray(positions, dtype=np.float64)

@@ -24,14 +24,16 @@ caption's inclusive/exclusive rule without rounding π.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+import math
 
+import numba
 import numpy as np
 
 from .params import Parameter, resolve
 
 __all__ = [
     "StateSpace", "StateSpace2D", "StateSpace3D", "state_space", "parameters",
-    "PARAMETERS_2D", "PARAMETERS_3D", "orthonormal_triad",
+    "PARAMETERS_2D", "PARAMETERS_3D", "orthonormal_triad", "state_row", "control_row",
 ]
 
 PARAMETERS_2D = (
@@ -58,17 +60,59 @@ def parameters(dim: int) -> tuple[Parameter, ...]:
     raise ValueError(f"dim must be 2 or 3, got {dim}")
 
 
-def _quadrant(along: np.ndarray, across: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True, inline="always")
+def _quadrant_of(along: float, across: float) -> int:
     """Bin the angle ψ = atan2(across, along) into the caption's four ranges.
 
     0: [−π/4, π/4), 1: [π/4, 3π/4), 2: [−3π/4, −π/4), 3: [3π/4, 5π/4);
-    decided by exact comparisons of ``along`` (cos ψ) and ``across`` (sin ψ).
+    decided by exact comparisons of ``along`` (∝ cos ψ) and ``across`` (∝ sin ψ).
     """
-    return np.select(
-        [(along > 0) & (-along <= across) & (across < along),
-         (across > 0) & (-across < along) & (along <= across),
-         (across < 0) & (across <= along) & (along < -across)],
-        [0, 1, 2], default=3).astype(np.int64)
+    if along > 0.0 and -along <= across < along:
+        return 0
+    if across > 0.0 and -across < along <= across:
+        return 1
+    if across < 0.0 and across <= along < -across:
+        return 2
+    return 3
+
+
+@numba.njit(cache=True, inline="always")
+def _state_2d(w: np.ndarray, p: np.ndarray, t: np.ndarray, i: int, omega0: float) -> int:
+    """``4·S_ω + S_θ`` of row i (see :meth:`StateSpace2D.classify`)."""
+    omega = w[i, 0]
+    s_omega = 0 if omega > omega0 else (2 if omega < -omega0 else 1)
+    cos_theta = t[i, 0] * p[i, 0] + t[i, 1] * p[i, 1]
+    sin_theta = t[i, 0] * p[i, 1] - t[i, 1] * p[i, 0]
+    return 4 * s_omega + _quadrant_of(cos_theta, sin_theta)
+
+
+@numba.njit(cache=True, inline="always")
+def _control_2d(action: int, t: np.ndarray, i: int, out: np.ndarray, j: int) -> None:
+    """ô of action 0..3 = T̂, −T̂, T̂⊥, −T̂⊥ (T̂⊥ = (−T_y, T_x)) of row i, written to ``out[j]``."""
+    tx, ty = t[i, 0], t[i, 1]
+    if action == 0:
+        out[j, 0], out[j, 1] = tx, ty
+    elif action == 1:
+        out[j, 0], out[j, 1] = -tx, -ty
+    elif action == 2:
+        out[j, 0], out[j, 1] = -ty, tx
+    else:
+        out[j, 0], out[j, 1] = ty, -tx
+
+
+@numba.njit(cache=True, inline="always")
+def _direction_bin_3d(px: float, py: float, pz: float) -> int:
+    """d = 0 θ < π/4, 1 θ > 3π/4, else by azimuth 2 +T̂×ω̂, 3 −T̂×ω̂, 4 +T̂⊥, 5 −T̂⊥.
+
+    ``px, py, pz``: components of p̂ along (T̂⊥, T̂×ω̂, T̂).
+    """
+    rho = math.sqrt(px * px + py * py)
+    if pz > rho:
+        return 0
+    if -pz > rho:
+        return 1
+    quadrant = _quadrant_of(px, py)  # 0 +x, 1 +y, 2 −y, 3 −x
+    return 4 if quadrant == 0 else (2 if quadrant == 1 else (3 if quadrant == 2 else 5))
 
 
 def _check_rows(name: str, array: np.ndarray, count: int, width: int) -> np.ndarray:
@@ -90,14 +134,29 @@ class StateSpace(ABC):
     naive_action: int = 0
 
     @abstractmethod
+    def sensing_constants(self, omega_rms: float) -> tuple[float, float, float]:
+        """``(ω₀, ω₁, tolerance)`` that :func:`state_row` and :func:`control_row` take."""
+
     def classify(self, vorticity: np.ndarray, direction: np.ndarray,
                  target_direction: np.ndarray, omega_rms: float) -> np.ndarray:
-        """State index ``(count,)`` int64 from ω ``(count, n_omega)``, p̂ and T̂ ``(count, dim)``."""
+        """State index ``(count,)`` int64 from ω ``(count, n_omega)``, p̂ and T̂ ``(count, dim)``.
 
-    @abstractmethod
+        The binning rules are those of the subclass (its class docstring); the
+        loop is :func:`state_row`, the code the swimmer kernels run.
+        """
+        w, p, t = self._inputs(vorticity, {"direction": direction, "target_direction": target_direction})
+        state = np.empty(t.shape[0], dtype=np.int64)
+        _classify_kernel(w, p, t, *self.sensing_constants(omega_rms), state)
+        return state
+
     def control_direction(self, action: np.ndarray, target_direction: np.ndarray,
                           vorticity: np.ndarray) -> np.ndarray:
-        """Unit control directions ô ``(count, dim)`` of the actions ``(count,)``."""
+        """Unit control directions ô ``(count, dim)`` of the actions ``(count,)`` (:func:`control_row`)."""
+        w, t = self._inputs(vorticity, {"target_direction": target_direction})
+        action = self._actions(action, t.shape[0])
+        out = np.empty_like(t)
+        _control_kernel(action, t, w, _PARALLEL_TOLERANCE, out)
+        return out
 
     def _inputs(self, vorticity: np.ndarray, vectors: dict[str, np.ndarray]) -> tuple:
         vorticity = np.asarray(vorticity, dtype=np.float64)
@@ -105,7 +164,8 @@ class StateSpace(ABC):
             raise ValueError(f"vorticity must have shape (count, {self.n_omega}) in {self.dim}D, "
                              f"got {vorticity.shape}")
         count = vorticity.shape[0]
-        return (vorticity,) + tuple(_check_rows(k, v, count, self.dim) for k, v in vectors.items())
+        return (np.ascontiguousarray(vorticity),) + tuple(
+            np.ascontiguousarray(_check_rows(k, v, count, self.dim)) for k, v in vectors.items())
 
     def _actions(self, action: np.ndarray, count: int) -> np.ndarray:
         action = np.asarray(action)
@@ -127,25 +187,115 @@ class StateSpace2D(StateSpace):
         self.state_labels = [f"{w} {t}" for w in self.OMEGA_LABELS for t in self.THETA_LABELS]
         self.action_labels = ["T", "-T", "T_perp", "-T_perp"]
 
-    def classify(self, vorticity: np.ndarray, direction: np.ndarray,
-                 target_direction: np.ndarray, omega_rms: float) -> np.ndarray:
-        """``4·S_ω + S_θ``: S_ω = 0 (ω > ω₀), 1 (−ω₀ ≤ ω ≤ ω₀), 2 (ω < −ω₀); S_θ as in the caption."""
-        w, p, t = self._inputs(vorticity, {"direction": direction, "target_direction": target_direction})
-        omega0 = self.omega0_ratio * omega_rms
-        omega = w[:, 0]
-        s_omega = np.where(omega > omega0, 0, np.where(omega < -omega0, 2, 1))
-        cos_theta = t[:, 0] * p[:, 0] + t[:, 1] * p[:, 1]
-        sin_theta = t[:, 0] * p[:, 1] - t[:, 1] * p[:, 0]
-        return (4 * s_omega + _quadrant(cos_theta, sin_theta)).astype(np.int64)
+    def sensing_constants(self, omega_rms: float) -> tuple[float, float, float]:
+        """``4·S_ω + S_θ``: S_ω = 0 (ω > ω₀), 1 (−ω₀ ≤ ω ≤ ω₀), 2 (ω < −ω₀), ω₀ = ratio·ω_rms; S_θ as in
+        the caption. Actions 0..3 = T̂, −T̂, T̂⊥, −T̂⊥ (T̂⊥ = (−T_y, T_x)). ω₁ is not used."""
+        return self.omega0_ratio * omega_rms, math.inf, _PARALLEL_TOLERANCE
 
-    def control_direction(self, action: np.ndarray, target_direction: np.ndarray,
-                          vorticity: np.ndarray) -> np.ndarray:
-        """ô for actions 0..3 = T̂, −T̂, T̂⊥, −T̂⊥ (T̂⊥ = (−T_y, T_x))."""
-        (t,) = self._inputs(vorticity, {"target_direction": target_direction})[1:]
-        action = self._actions(action, t.shape[0])
-        perp = np.stack([-t[:, 1], t[:, 0]], axis=1)
-        basis = np.stack([t, -t, perp, -perp], axis=1)
-        return basis[np.arange(t.shape[0]), action]
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _triad_row(z: np.ndarray, w: np.ndarray, i: int, tolerance: float) -> tuple:
+    """Row i of :func:`orthonormal_triad`: ``(x0, x1, x2, y0, y1, y2, degenerate)``."""
+    z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
+    # Scale ω by its largest component so a tiny ω neither underflows nor loses its direction.
+    scale = max(abs(w[i, 0]), abs(w[i, 1]), abs(w[i, 2]))
+    inverse = 1.0 / scale if scale > 0.0 else 0.0
+    w0, w1, w2 = w[i, 0] * inverse, w[i, 1] * inverse, w[i, 2] * inverse
+    along = w0 * z0 + w1 * z1 + w2 * z2
+    a0, a1, a2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+    w_norm = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    perp_norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    bad = w_norm == 0.0 or perp_norm <= tolerance * w_norm
+    if bad:
+        # The coordinate axis least aligned with T̂ (lowest index on ties), made perpendicular to T̂.
+        k = 0
+        if abs(z1) < abs(z0):
+            k = 1
+        if abs(z2) < abs(z[i, k]):
+            k = 2
+        a0, a1, a2 = -z[i, k] * z0, -z[i, k] * z1, -z[i, k] * z2
+        if k == 0:
+            a0 += 1.0
+        elif k == 1:
+            a1 += 1.0
+        else:
+            a2 += 1.0
+        perp_norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    x0, x1, x2 = a0 / perp_norm, a1 / perp_norm, a2 / perp_norm
+    return (x0, x1, x2, z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0, bad)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _triad_kernel(z: np.ndarray, w: np.ndarray, x: np.ndarray, y: np.ndarray,
+                  degenerate: np.ndarray, tolerance: float) -> None:
+    for i in range(z.shape[0]):
+        x[i, 0], x[i, 1], x[i, 2], y[i, 0], y[i, 1], y[i, 2], degenerate[i] = _triad_row(z, w, i, tolerance)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _state_3d(w: np.ndarray, p: np.ndarray, z: np.ndarray, i: int, omega0: float, omega1: float,
+              tolerance: float) -> int:
+    """State of row i in 3D (see :class:`StateSpace3D`)."""
+    magnitude = math.sqrt(w[i, 0] * w[i, 0] + w[i, 1] * w[i, 1] + w[i, 2] * w[i, 2])
+    if magnitude < omega0:
+        return 0
+    x0, x1, x2, y0, y1, y2, _ = _triad_row(z, w, i, tolerance)
+    px = p[i, 0] * x0 + p[i, 1] * x1 + p[i, 2] * x2
+    py = p[i, 0] * y0 + p[i, 1] * y1 + p[i, 2] * y2
+    pz = p[i, 0] * z[i, 0] + p[i, 1] * z[i, 1] + p[i, 2] * z[i, 2]
+    return (7 if magnitude >= omega1 else 1) + _direction_bin_3d(px, py, pz)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _control_3d(action: int, z: np.ndarray, w: np.ndarray, i: int, tolerance: float,
+                out: np.ndarray, j: int) -> None:
+    """ô of action 0..5: 2k and 2k + 1 are ± the axis k of (T̂, T̂×ω̂, T̂⊥), row i, into ``out[j]``."""
+    axis = action // 2
+    sign = -1.0 if action % 2 else 1.0
+    if axis == 0:
+        out[j, 0], out[j, 1], out[j, 2] = sign * z[i, 0], sign * z[i, 1], sign * z[i, 2]
+        return
+    x0, x1, x2, y0, y1, y2, _ = _triad_row(z, w, i, tolerance)
+    if axis == 1:
+        out[j, 0], out[j, 1], out[j, 2] = sign * y0, sign * y1, sign * y2
+    else:
+        out[j, 0], out[j, 1], out[j, 2] = sign * x0, sign * x1, sign * x2
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def state_row(w: np.ndarray, p: np.ndarray, t: np.ndarray, i: int, omega0: float, omega1: float,
+              tolerance: float) -> int:
+    """The state of row i from ω, p̂, T̂ in 2D or 3D (by ``t.shape[1]``), for the swimmer kernels.
+
+    ``omega0``, ``omega1``, ``tolerance`` come from :meth:`StateSpace.sensing_constants`.
+    """
+    if t.shape[1] == 2:
+        return _state_2d(w, p, t, i, omega0)
+    return _state_3d(w, p, t, i, omega0, omega1, tolerance)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def control_row(action: int, t: np.ndarray, w: np.ndarray, i: int, tolerance: float,
+                out: np.ndarray, j: int) -> None:
+    """ô of ``action`` for row i (T̂ ``t[i]``, ω ``w[i]``), written to ``out[j]``, 2D or 3D."""
+    if t.shape[1] == 2:
+        _control_2d(action, t, i, out, j)
+    else:
+        _control_3d(action, t, w, i, tolerance, out, j)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _classify_kernel(w: np.ndarray, p: np.ndarray, t: np.ndarray, omega0: float, omega1: float,
+                     tolerance: float, state: np.ndarray) -> None:
+    for i in range(t.shape[0]):
+        state[i] = state_row(w, p, t, i, omega0, omega1, tolerance)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control_kernel(action: np.ndarray, t: np.ndarray, w: np.ndarray, tolerance: float,
+                    out: np.ndarray) -> None:
+    for i in range(t.shape[0]):
+        control_row(action[i], t, w, i, tolerance, out, i)
 
 
 def orthonormal_triad(target_direction: np.ndarray,
@@ -157,25 +307,17 @@ def orthonormal_triad(target_direction: np.ndarray,
     or ω ∥ T̂ (|T̂ × ω̂| ≤ 1e-10); then ``x`` falls back to the unit
     projection, perpendicular to T̂, of the coordinate axis least aligned with
     T̂ (lowest index on ties): a deterministic function of T̂ alone.
-    Returns ``(x, y, z, degenerate)``.
+    Returns ``(x, y, z, degenerate)`` (a numba loop over swimmers: numpy
+    reductions over rows of three are slow).
     """
-    z = np.asarray(target_direction, dtype=np.float64)
-    w = np.asarray(vorticity, dtype=np.float64)
-    # Scale ω by its largest component (exactly representable ratio ≤ 1) so tiny ω neither underflows nor
-    # changes the direction.
-    scale = np.max(np.abs(w), axis=1, keepdims=True)
-    w = w / np.where(scale > 0, scale, 1.0)
-    w_perp = w - np.einsum("ij,ij->i", w, z)[:, None] * z
-    w_norm = np.linalg.norm(w, axis=1)
-    perp_norm = np.linalg.norm(w_perp, axis=1)
-    degenerate = (w_norm == 0.0) | (perp_norm <= _PARALLEL_TOLERANCE * w_norm)
-    rows = np.arange(z.shape[0])
-    axis = np.zeros_like(z)
-    axis[rows, np.argmin(np.abs(z), axis=1)] = 1.0
-    fallback = axis - np.einsum("ij,ij->i", axis, z)[:, None] * z
-    chosen = np.where(degenerate[:, None], fallback, w_perp)
-    x = chosen / np.linalg.norm(chosen, axis=1, keepdims=True)
-    y = np.cross(z, x)
+    z = np.ascontiguousarray(target_direction, dtype=np.float64)
+    w = np.ascontiguousarray(vorticity, dtype=np.float64)
+    if z.ndim != 2 or z.shape[1] != 3 or w.shape != z.shape:
+        raise ValueError(f"target_direction and vorticity must both have shape (count, 3), "
+                         f"got {z.shape} and {w.shape}")
+    x, y = np.empty_like(z), np.empty_like(z)
+    degenerate = np.empty(z.shape[0], dtype=np.bool_)
+    _triad_kernel(z, w, x, y, degenerate, _PARALLEL_TOLERANCE)
     return x, y, z, degenerate
 
 
@@ -204,30 +346,10 @@ class StateSpace3D(StateSpace):
                              + [f"|ω|≥ω1 {d}" for d in self.DIRECTION_LABELS])
         self.action_labels = ["T", "-T", "Txw", "-Txw", "T_perp", "-T_perp"]
 
-    def classify(self, vorticity: np.ndarray, direction: np.ndarray,
-                 target_direction: np.ndarray, omega_rms: float) -> np.ndarray:
-        """State index in ``[0, 13)``; see the class docstring and ``docs/swimmers.md``."""
-        w, p, t = self._inputs(vorticity, {"direction": direction, "target_direction": target_direction})
-        x, y, z, _ = orthonormal_triad(t, w)
-        px = np.einsum("ij,ij->i", p, x)
-        py = np.einsum("ij,ij->i", p, y)
-        pz = np.einsum("ij,ij->i", p, z)
-        rho = np.hypot(px, py)
-        azimuth = np.array([4, 2, 3, 5])[_quadrant(px, py)]
-        direction_bin = np.where(pz > rho, 0, np.where(-pz > rho, 1, azimuth))
-        magnitude = np.linalg.norm(w, axis=1)
-        band = np.where(magnitude >= self.omega1_ratio * omega_rms, 7, 1)
-        weak = magnitude < self.omega0_ratio * omega_rms
-        return np.where(weak, 0, band + direction_bin).astype(np.int64)
-
-    def control_direction(self, action: np.ndarray, target_direction: np.ndarray,
-                          vorticity: np.ndarray) -> np.ndarray:
-        """ô for actions 0..5 = T̂, −T̂, T̂×ω̂, −T̂×ω̂, T̂⊥, −T̂⊥ (triad of :func:`orthonormal_triad`)."""
-        w, t = self._inputs(vorticity, {"target_direction": target_direction})
-        action = self._actions(action, t.shape[0])
-        x, y, z, _ = orthonormal_triad(t, w)
-        basis = np.stack([z, -z, y, -y, x, -x], axis=1)
-        return basis[np.arange(t.shape[0]), action]
+    def sensing_constants(self, omega_rms: float) -> tuple[float, float, float]:
+        """States in ``[0, 13)`` (class docstring, ``docs/swimmers.md``) with ω₀, ω₁ = ratios·ω_rms;
+        actions 0..5 = T̂, −T̂, T̂×ω̂, −T̂×ω̂, T̂⊥, −T̂⊥ (triad of :func:`orthonormal_triad`)."""
+        return self.omega0_ratio * omega_rms, self.omega1_ratio * omega_rms, _PARALLEL_TOLERANCE
 
 
 def state_space(dim: int, **params: float) -> StateSpace:

@@ -43,12 +43,14 @@ import numba
 import numpy as np
 
 from . import geometry
+from .geometry import wrap_one
 from .params import ParameterError
 from .random_streams import unit_vectors
 
 __all__ = [
     "RELEASE_UNIFORMS", "physical_controls", "swimmer_velocity", "advance_positions",
     "advance_orientation", "instant_alignment", "rotate", "align", "release", "arrived",
+    "alignment_factor", "advance_population",
 ]
 
 #: Uniforms one release needs per swimmer: target (dim), placement direction, p̂ (dim − 1 each).
@@ -78,30 +80,19 @@ def swimmer_velocity(flow_velocity: np.ndarray, direction: np.ndarray, swim_spee
     return np.asarray(flow_velocity, dtype=np.float64) + swim_speed * np.asarray(direction, dtype=np.float64)
 
 
-def advance_positions(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
-                      has_history: np.ndarray, dt: float, previous_dt: float,
-                      length: float) -> np.ndarray:
-    """One step of eq. (3): variable-step AB2 where ``has_history``, Euler elsewhere; wrapped.
-
-    ``velocity`` is ``u(X_n) + V_s p̂_n``; ``previous_velocity`` the same at
-    the previous step (ignored where ``has_history`` is false, and entirely
-    when ``previous_dt <= 0``).
-    """
-    position = np.asarray(position, dtype=np.float64)
-    velocity = np.asarray(velocity, dtype=np.float64)
-    history = np.asarray(has_history, dtype=bool)
-    if previous_dt > 0 and history.any():
-        half_ratio = 0.5 * dt / previous_dt
-        ab2 = (1.0 + half_ratio) * velocity - half_ratio * np.asarray(previous_velocity, dtype=np.float64)
-        increment = np.where(history[:, None], ab2, velocity)
-    else:
-        increment = velocity
-    return geometry.wrap(position + dt * increment, length)
+# -- per-swimmer kernels ------------------------------------------------------------------------
+# Each helper works on one row ``i`` in place and is inlined into the loops
+# below; the arithmetic of a swimmer is the same in any batch (no fastmath, no
+# reductions across swimmers), hence shard-independent.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _ab2_row(x: np.ndarray, v: np.ndarray, v_previous: np.ndarray, i: int, history: bool,
+             dt: float, half_ratio: float, length: float) -> None:
+    """Row i of :func:`advance_positions`: ``wrap(x + dt·[(1 + r/2) v − (r/2) v_prev])`` or Euler."""
+    for k in range(x.shape[1]):
+        increment = (1.0 + half_ratio) * v[i, k] - half_ratio * v_previous[i, k] if history else v[i, k]
+        x[i, k] = wrap_one(x[i, k] + dt * increment, length)
 
 
-# Per-swimmer kernels. They index rows directly and select instead of
-# branching, so LLVM can vectorise the loop over swimmers; each swimmer's
-# arithmetic is the same in any batch (no fastmath), hence shard-independent.
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _normalise(p: np.ndarray, i: int, dim: int) -> None:
     norm = 0.0
@@ -113,37 +104,43 @@ def _normalise(p: np.ndarray, i: int, dim: int) -> None:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _sin_over(a: float) -> float:
-    """sin(a)/a, 1 at a = 0 (the only point where the quotient needs help)."""
-    return math.sin(a) / (a if a != 0.0 else 1.0) if a != 0.0 else 1.0
+def _rotation(w: np.ndarray, i: int, h: float, dim: int) -> tuple[float, float, float]:
+    """Coefficients of the rotation of row i by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
 
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _rotate(p: np.ndarray, w: np.ndarray, i: int, h: float, dim: int) -> None:
-    """In place: rotation of row i by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
-
-    2D (``w`` of width 1, the z component): planar rotation by ``ω h``. 3D:
+    2D (``w`` of width 1, the z component): ``(cos ωh, sin ωh, 0)``. 3D:
     Rodrigues, ``p cos a + (ω × p) sin(a)/|ω| + ω (ω·p)(1 − cos a)/|ω|²`` with
-    ``a = |ω| h``, ``sin(a)/|ω| = h·sin(a)/a`` and
-    ``(1 − cos a)/|ω|² = ½ h² (sin(a/2)/(a/2))²``, so ω → 0 needs no division.
+    ``a = |ω| h``, written with the half angle: ``sin(a)/|ω| = h sinc(a/2) cos(a/2)``,
+    ``(1 − cos a)/|ω|² = ½ h² sinc(a/2)²``, ``cos a = 1 − 2 sin²(a/2)``
+    (``sinc x = sin x / x``), so ω → 0 needs no division and one sin, one cos;
+    returns ``(cos a, sin(a)/|ω|, (1 − cos a)/|ω|²)``. The coefficients depend
+    on ω and h only, so the two half steps of :func:`advance_population`
+    compute them once.
     """
     if dim == 2:
         angle = w[i, 0] * h
-        c, s = math.cos(angle), math.sin(angle)
-        x, y = p[i, 0], p[i, 1]
-        p[i, 0] = c * x - s * y
-        p[i, 1] = s * x + c * y
-        return
+        return math.cos(angle), math.sin(angle), 0.0
     wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
-    x, y, z = p[i, 0], p[i, 1], p[i, 2]
-    a = math.sqrt(wx * wx + wy * wy + wz * wz) * h
-    sin_term = h * _sin_over(a)
-    half = _sin_over(0.5 * a)
-    cos_term = 0.5 * h * h * half * half * (wx * x + wy * y + wz * z)
-    ca = math.cos(a)
-    p[i, 0] = ca * x + sin_term * (wy * z - wz * y) + cos_term * wx
-    p[i, 1] = ca * y + sin_term * (wz * x - wx * z) + cos_term * wy
-    p[i, 2] = ca * z + sin_term * (wx * y - wy * x) + cos_term * wz
+    b = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz) * h  # half the rotation angle
+    sb, cb = math.sin(b), math.cos(b)
+    half = sb / (b if b != 0.0 else 1.0) if b != 0.0 else 1.0  # sin(a/2)/(a/2)
+    return 1.0 - 2.0 * sb * sb, h * half * cb, 0.5 * h * h * half * half
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _rotate(p: np.ndarray, w: np.ndarray, i: int, ca: float, sa: float, ka: float, dim: int) -> None:
+    """In place: the rotation of :func:`_rotation` applied to row i, renormalised against round-off."""
+    if dim == 2:
+        x, y = p[i, 0], p[i, 1]
+        p[i, 0] = ca * x - sa * y
+        p[i, 1] = sa * x + ca * y
+    else:
+        wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        cos_term = ka * (wx * x + wy * y + wz * z)
+        p[i, 0] = ca * x + sa * (wy * z - wz * y) + cos_term * wx
+        p[i, 1] = ca * y + sa * (wz * x - wx * z) + cos_term * wy
+        p[i, 2] = ca * z + sa * (wx * y - wy * x) + cos_term * wz
+    _normalise(p, i, dim)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -170,52 +167,78 @@ def _align(p: np.ndarray, o: np.ndarray, i: int, q: float, dim: int) -> None:
         p[i, k] = p[i, k] if keep else v
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _strang_row(p: np.ndarray, o: np.ndarray, w: np.ndarray, i: int, q: float,
+                ca: float, sa: float, ka: float, dim: int) -> None:
+    """One Strang step ``A(t/2) R(t) A(t/2)`` of row i (module docstring), in place."""
+    _align(p, o, i, q, dim)
+    _rotate(p, w, i, ca, sa, ka, dim)
+    _align(p, o, i, q, dim)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def alignment_factor(t: float, b: float) -> float:
+    """q = exp(−t/2B): 0 for B = 0, exactly 1 for B = ∞, without dividing by zero."""
+    return math.exp(-t / (2.0 * b)) if b > 0.0 else 0.0
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _rotate_kernel(p: np.ndarray, w: np.ndarray, t: float) -> None:
     dim = p.shape[1]
     for i in range(p.shape[0]):
-        _rotate(p, w, i, 0.5 * t, dim)
+        ca, sa, ka = _rotation(w, i, 0.5 * t, dim)
+        _rotate(p, w, i, ca, sa, ka, dim)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _align_kernel(p: np.ndarray, o: np.ndarray, q: np.ndarray) -> None:
+def _align_kernel(p: np.ndarray, o: np.ndarray, t: float, b: np.ndarray) -> None:
     dim = p.shape[1]
     for i in range(p.shape[0]):
-        _align(p, o, i, q[i], dim)
+        _align(p, o, i, alignment_factor(t, b[i]), dim)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, q: np.ndarray) -> None:
-    """Strang step A(dt/2) R(dt) A(dt/2), swimmer by swimmer, in place; q = exp(−dt/4B)."""
+def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, b: np.ndarray) -> None:
     dim = p.shape[1]
     for i in range(p.shape[0]):
-        _align(p, o, i, q[i], dim)
-        _rotate(p, w, i, 0.5 * dt, dim)
-        _normalise(p, i, dim)
-        _align(p, o, i, q[i], dim)
+        ca, sa, ka = _rotation(w, i, 0.5 * dt, dim)
+        _strang_row(p, o, w, i, alignment_factor(0.5 * dt, b[i]), ca, sa, ka, dim)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _alignment_factor_kernel(t: float, b: np.ndarray, q: np.ndarray) -> None:
-    for i in range(b.shape[0]):
-        q[i] = math.exp(-t / (2.0 * b[i])) if b[i] > 0.0 else 0.0
+def _positions_kernel(x: np.ndarray, v: np.ndarray, v_previous: np.ndarray, history: np.ndarray,
+                      dt: float, previous_dt: float, length: float) -> None:
+    ab2 = previous_dt > 0.0
+    half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
+    for i in range(x.shape[0]):
+        _ab2_row(x, v, v_previous, i, ab2 and history[i], dt, half_ratio, length)
 
 
-def _alignment_factor(t: float, b: np.ndarray) -> np.ndarray:
-    """q = exp(−t/2B) per swimmer: 0 for B = 0, exactly 1 for B = ∞, without dividing by zero.
+@numba.njit(cache=True, error_model="numpy")
+def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
+                    has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
+                    vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,
+                    swim_speed: float, q: float, length: float) -> None:
+    dim = position.shape[1]
+    quarter = 0.5 * (0.5 * dt)  # each half step is a Strang step of dt/2: R over dt/2, A over dt/4
+    ab2 = previous_dt > 0.0
+    half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
+    swim = swim_speed * dt
+    for i in range(position.shape[0]):
+        if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
+            frozen[i] = False
+            continue
+        ca, sa, ka = _rotation(vorticity, i, quarter, dim)
+        _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)  # p̂(t + dt/2)
+        _ab2_row(position, velocity, previous_velocity, i, ab2 and has_history[i], dt, half_ratio, length)
+        for k in range(dim):
+            position[i, k] = wrap_one(position[i, k] + swim * direction[i, k], length)
+            previous_velocity[i, k] = velocity[i, k]
+        has_history[i] = True
+        _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)  # p̂(t + dt)
 
-    The same compiled expression serves a shared B (one evaluation, the usual
-    case) and per-swimmer B, so a swimmer's q never depends on its batch.
-    """
-    if b.size and np.all(b == b[0]):
-        one = np.empty(1)
-        _alignment_factor_kernel(t, b[:1], one)
-        return np.full(b.shape, one[0])
-    q = np.empty(b.shape)
-    _alignment_factor_kernel(t, b, q)
-    return q
 
-
+# -- public functions ---------------------------------------------------------------------------
 def _orientation_inputs(direction, vorticity=None, control_direction=None, reorientation_time=None):
     p = np.array(direction, dtype=np.float64, order="C", copy=True)
     if p.ndim != 2 or p.shape[1] not in (2, 3):
@@ -239,6 +262,26 @@ def _orientation_inputs(direction, vorticity=None, control_direction=None, reori
             raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
         out.append(b)
     return out
+
+
+def advance_positions(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
+                      has_history: np.ndarray, dt: float, previous_dt: float,
+                      length: float) -> np.ndarray:
+    """One step of eq. (3): variable-step AB2 where ``has_history``, Euler elsewhere; wrapped.
+
+    ``velocity`` is ``u(X_n) + V_s p̂_n``; ``previous_velocity`` the same at
+    the previous step (ignored where ``has_history`` is false, and entirely
+    when ``previous_dt <= 0``). Returns new positions (inputs unchanged).
+    """
+    x = np.array(position, dtype=np.float64, order="C", copy=True)
+    v = np.ascontiguousarray(velocity, dtype=np.float64)
+    v_previous = np.ascontiguousarray(np.broadcast_to(np.asarray(previous_velocity, dtype=np.float64), v.shape))
+    history = np.ascontiguousarray(np.broadcast_to(np.asarray(has_history, dtype=np.bool_), (x.shape[0],)))
+    if x.ndim != 2 or v.shape != x.shape:
+        raise ValueError(f"positions and velocities must have the same shape (count, dim), "
+                         f"got {x.shape} and {v.shape}")
+    _positions_kernel(x, v, v_previous, history, float(dt), float(previous_dt), float(length))
+    return x
 
 
 def rotate(direction: np.ndarray, vorticity: np.ndarray, t: float) -> np.ndarray:
@@ -268,7 +311,7 @@ def align(direction: np.ndarray, control_direction: np.ndarray, t: float,
     """
     p, o, b = _orientation_inputs(direction, control_direction=control_direction,
                                   reorientation_time=reorientation_time)
-    _align_kernel(p, o, _alignment_factor(float(t), b))
+    _align_kernel(p, o, float(t), b)
     return p
 
 
@@ -295,12 +338,42 @@ def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
     ``vorticity``: ``(count, 1)`` in 2D, ``(count, 3)`` in 3D;
     ``reorientation_time``: B, scalar or ``(count,)``, ``0 <= B <= inf``.
     Returns new unit vectors (the inputs are not modified); B = 0 gives ``ô``
-    exactly. One numba loop over swimmers (per-swimmer arithmetic only, so
-    the result of a swimmer does not depend on the batch).
+    exactly. One numba loop over swimmers with per-swimmer arithmetic only,
+    so the result of a swimmer does not depend on the batch.
     """
     p, w, o, b = _orientation_inputs(direction, vorticity, control_direction, reorientation_time)
-    _orientation_kernel(p, o, w, float(dt), _alignment_factor(0.5 * float(dt), b))
+    _orientation_kernel(p, o, w, float(dt), b)
     return p
+
+
+def advance_population(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
+                       has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
+                       vorticity: np.ndarray, control_direction: np.ndarray, dt: float,
+                       previous_dt: float, swim_speed: float, reorientation_time: float,
+                       length: float) -> None:
+    """One step of eqs. (3)–(4) for a population, in place (the scheme of the shard).
+
+    ``velocity``, ``vorticity``: the flow sampled at the positions (u only,
+    without the swimming term); ``control_direction``: ô. Per swimmer, in one
+    pass: ``p̂(t + dt/2)`` by one Strang step of ``dt/2`` (:func:`advance_orientation`),
+    the position by AB2 on the sampled fluid velocity (Euler without history,
+    :func:`advance_positions`) plus the midpoint swimming term
+    ``V_s dt p̂(t + dt/2)``, wrapped, then ``p̂(t + dt)`` by a second Strang
+    step of ``dt/2``. B = 0 gives ``p̂ = ô`` at once, so such a swimmer swims
+    exactly along ô. The fluid velocity becomes the history of the next step.
+    Frozen swimmers (released at this iteration) do not move; every
+    ``frozen`` flag is cleared. ``position``, ``direction``,
+    ``previous_velocity``, ``has_history``, ``frozen`` are updated in place
+    and must be C-contiguous float64 (bool for the flags).
+    """
+    if not (reorientation_time >= 0):
+        raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
+    q = alignment_factor(0.5 * (0.5 * float(dt)), float(reorientation_time))
+    _advance_kernel(position, direction, previous_velocity, has_history, frozen,
+                    np.ascontiguousarray(velocity, dtype=np.float64),
+                    np.ascontiguousarray(vorticity, dtype=np.float64),
+                    np.ascontiguousarray(control_direction, dtype=np.float64),
+                    float(dt), float(previous_dt), float(swim_speed), q, float(length))
 
 
 def release(uniforms: np.ndarray, dim: int, length: float,

@@ -26,7 +26,9 @@ When things are written, for iteration ``n`` (``docs/architecture.md``):
   matrix as it stands (version 0 for a fresh learner), and the periodic
   records below;
 * :meth:`EngineRecorder.record`, after each ``Engine.step()``: the state
-  changes, arrivals (one message per shard that has any, stamped ``t_n``) and,
+  changes (one message per shard that has state changes or arrivals, with
+  ``num_arrivals``; every shard on the final iteration, ``final = True``),
+  the arrivals (one message per shard that has any), all stamped ``t_n``, and,
   if the learner applied an update, the Q matrix (``version`` = iterations
   processed, ``step`` = ``n``); then, for the state reached (iteration
   ``n + 1`` at ``t_{n+1}``), ``/clock`` and flow diagnostics every
@@ -202,18 +204,28 @@ class EngineRecorder:
                 out.append((shard.shard_id, rows))
         return out
 
-    def record(self, step_record: Any) -> None:
-        """Write what iteration ``step_record.step`` produced, then the periodic records of the new state."""
+    def record(self, step_record: Any, *, final: bool = False) -> None:
+        """Write what iteration ``step_record.step`` produced, then the periodic records of the new state.
+
+        ``final`` marks the run's last iteration (``StateChanges.final``).
+        """
         if self.closed:
             raise RuntimeError(f"{self.path}: recorder already closed")
         engine = self.engine
         step, time = int(step_record.step), float(step_record.time)
-        changes = step_record.state_changes
-        for shard_id, rows in self._by_shard(changes.swimmer_id):
-            self._write(topics.STATE_CHANGES,
-                        state_changes_record(changes.take(rows), time, shard_id=shard_id))
-        arrivals = step_record.arrivals
-        for shard_id, rows in self._by_shard(arrivals.swimmer_id):
+        changes, arrivals = step_record.state_changes, step_record.arrivals
+        change_rows = dict(self._by_shard(changes.swimmer_id))
+        arrival_rows = dict(self._by_shard(arrivals.swimmer_id))
+        for shard in engine.shards:
+            # a shard reports when it has state changes or arrivals, and every shard on the last iteration
+            k = shard.shard_id
+            if k not in change_rows and k not in arrival_rows and not final:
+                continue
+            rows = change_rows.get(k, np.zeros(0, np.int64))
+            self._write(topics.STATE_CHANGES, state_changes_record(
+                changes.take(rows), time, shard_id=k, num_arrivals=len(arrival_rows.get(k, ())),
+                final=final))
+        for shard_id, rows in arrival_rows.items():
             part = type(arrivals)(*(getattr(arrivals, name)[rows] for name in
                                     ("swimmer_id", "population", "release_time", "arrival_time")))
             self._write(topics.ARRIVALS, arrivals_record(part, step, time, shard_id))
@@ -243,9 +255,14 @@ class EngineRecorder:
     def run(self, *, steps: int | None = None, progress_every: int = 500) -> None:
         """:meth:`Engine.run` with every iteration recorded: ``steps`` iterations or ``run.duration``."""
         engine, done = self.engine, 0
-        while (done < steps) if steps is not None else (engine.flow.time < engine.end_time):
-            self.record(engine.step())
+
+        def more() -> bool:
+            return (done < steps) if steps is not None else (engine.flow.time < engine.end_time)
+
+        while more():
+            record = engine.step()
             done += 1
+            self.record(record, final=not more())
             if engine.progress is not None and done % progress_every == 0:
                 engine.progress(engine)
 

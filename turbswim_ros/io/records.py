@@ -91,8 +91,13 @@ def _flat(values: Any, dtype: Any) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- records
-def state_changes_record(changes: Any, time: float, *, shard_id: int = 0) -> dict[str, Any]:
-    """``StateChanges`` of one shard from a :class:`~turbswim_ros.core.qlearning.StateChanges`."""
+def state_changes_record(changes: Any, time: float, *, shard_id: int = 0, num_arrivals: int = 0,
+                         final: bool = False) -> dict[str, Any]:
+    """``StateChanges`` of one shard from a :class:`~turbswim_ros.core.qlearning.StateChanges`.
+
+    ``num_arrivals``: the entries of the shard's ``Arrivals`` message of the
+    same iteration (0: none sent); ``final``: the run's last iteration.
+    """
     return {
         "header": header(time),
         "step": int(changes.step),
@@ -104,6 +109,8 @@ def state_changes_record(changes: Any, time: float, *, shard_id: int = 0) -> dic
         "next_state": _state_indices(changes.next_state),
         "reward": _flat(changes.reward, np.float64),
         "terminal": _flat(changes.terminal, np.bool_),
+        "num_arrivals": int(num_arrivals),
+        "final": bool(final),
     }
 
 

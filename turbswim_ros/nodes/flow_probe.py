@@ -113,8 +113,8 @@ def _check(options: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         parser.error(f"--depth must be >= 1, got {options.depth}")
 
 
-def main(args: Sequence[str] | None = None) -> None:
-    """Entry point of the ``flow_probe`` executable; exits with status 1 on a --timeout."""
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``flow_probe`` executable; returns the exit status (1 on a --timeout)."""
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if args is None else args)
@@ -169,9 +169,8 @@ def main(args: Sequence[str] | None = None) -> None:
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    if status:
-        sys.exit(status)
+    return status
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

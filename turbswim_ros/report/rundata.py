@@ -1,8 +1,9 @@
 """A run read back from its MCAP log alone: the arrays the figures and the summary need.
 
 :func:`load_run` walks the file once with :class:`turbswim_ros.io.mcap_read.McapLog`
-(in file order, CDR decoded from the schemas stored in the file) and gathers,
-per topic of :mod:`turbswim_ros.topics`:
+in file order, decoding CDR with :class:`~turbswim_ros.io.mcap_read.NumpyCdrDecoder`
+(built from the schemas stored in the file; arrays come back as numpy), and
+gathers, per topic of :mod:`turbswim_ros.topics`:
 
 * arrivals (``/turbswim/arrivals``) into a :class:`~turbswim_ros.core.statistics.ArrivalLog`;
 * Q matrices (``/turbswim/q_matrix``): versions, steps, times, the ``(n, S, A)``
@@ -328,7 +329,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
     decode_error = ""
     with log:
         try:
-            for message in log.messages(REPORT_TOPICS):
+            for message in log.messages(REPORT_TOPICS, decode="numpy"):
                 collector.add(message.topic, message.log_time_ns, message.decoded)
         except McapDecodeError as exc:
             decode_error = str(exc)

@@ -1,0 +1,277 @@
+"""Bad input to the node graph: invalid parameters stop a node at start-up, bad messages are dropped.
+
+* Invalid parameters (a negative swimming speed, an odd grid, ε outside
+  [0, 1], an unknown controller, a shard id out of range) stop the node that
+  reads them at start-up with exit status 2 and a message naming the
+  parameter and its allowed range; ``launch_graph`` refuses them before
+  starting anything.
+* Malformed or out-of-range messages injected by a test publisher into a
+  running graph (wrong array lengths, NaN, unknown swimmer ids, wrong shard
+  ids, stale steps) are counted, logged and dropped by the node they reach;
+  the graph survives and its result stays bitwise the in-process engine's.
+* An external controller that stops answering costs a timeout per step, a
+  logged warning and the naive fallback ô = T̂, so the run still ends and its
+  trajectories equal those of the internal naive controller.
+"""
+
+from __future__ import annotations
+
+import array
+import re
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from turbswim_ros import topics
+from test_graph import (BASE, NUM_SWIMMERS, assert_same_learning, engine_reference, extract,
+                        launch_command, write_config)
+
+INJECT_STEPS = 400
+CONTROL_STEPS = 40
+ANSWERED_STEPS = 10
+CONTROL_TIMEOUT_S = 0.2
+
+
+# ---------------------------------------------------------------------------- parameters
+BAD_PARAMETERS = [
+    # (node, section overrides, extra ROS arguments, parameter named, allowed range in the message)
+    ("swimmer", {"swimmers": {"swim_speed_ratio": -1.0}}, [], "swimmers.swim_speed_ratio", "[0, inf)"),
+    ("flow_solver", {"flow": {"n": 33}}, [], "flow.n", "even integer in [8, 2048]"),
+    ("learner", {"learning": {"epsilon": 1.5}}, [], "learning.epsilon", "[0, 1]"),
+    ("swimmer", {"swimmers": {"controller": "telepathy"}}, [], "swimmers.controller",
+     "'adversarial_q', 'naive', 'external'"),
+    ("swimmer", {}, ["-p", "shard_id:=5"], "shard_id", "[0, 1]"),
+]
+
+
+def test_invalid_parameters_stop_each_node_at_start_up(ros_built, spawn_built, tmp_path):
+    started = []
+    for k, (node, sections, extra, name, allowed) in enumerate(BAD_PARAMETERS):
+        body = {key: dict(value) for key, value in BASE.items()}
+        for section, values in sections.items():
+            body.setdefault(section, {}).update(values)
+        body["num_shards"] = 2
+        path = tmp_path / f"bad{k}.yaml"
+        path.write_text(yaml.safe_dump({"/**": {"ros__parameters": body}}), encoding="utf-8")
+        command = [str(ros_built / "lib" / "turbswim_ros" / node), "--ros-args", "--params-file", str(path),
+                   "-p", f"output_dir:={tmp_path / f'out{k}'}", *extra]
+        started.append((spawn_built(command), node, name, allowed))        # all at once: ~3 s each
+    for process, node, name, allowed in started:
+        try:
+            out, err = process.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            pytest.fail(f"{node} with an invalid {name} did not stop at start-up", pytrace=False)
+        assert process.returncode == 2, (f"{node} with an invalid {name}: exit {process.returncode}, "
+                                         f"expected 2 (invalid parameter)\n{out}\n{err}")
+        assert f"'{name}'" in err and allowed in err, (
+            f"{node}: the start-up error must name the parameter {name} and its allowed range "
+            f"{allowed}; got:\n{err}")
+
+
+@pytest.mark.parametrize("override, name", [("flow.n=31", "flow.n"), ("learning.epsilon=-0.1", "learning.epsilon"),
+                                            ("swimmers.controller=psychic", "swimmers.controller")])
+def test_launch_graph_refuses_invalid_parameters_before_starting(run_built, ros_built, tmp_path, override, name):
+    config = write_config(tmp_path)
+    result = run_built(launch_command(config, tmp_path / "runs", "refused", "--set", override), timeout=60)
+    assert result.returncode == 2, f"launch_graph accepted {override}: {result.stdout}\n{result.stderr}"
+    assert f"'{name}'" in result.stderr and "allowed" in result.stderr, result.stderr
+    assert not (tmp_path / "runs" / "refused").exists(), "nothing may be written for an invalid run"
+
+
+# ---------------------------------------------------------------------------- messages
+def _spin_until(executor, predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout:g} s waiting for {what}", pytrace=False)
+        executor.spin_once(timeout_sec=0.05)
+
+
+def _doubles(values) -> array.array:
+    return array.array("d", np.asarray(values, dtype=np.float64).ravel().tobytes())
+
+
+def _bad_messages(msgs):
+    """(topic, message, reason the receiving node must give) for each injected message."""
+    count0 = NUM_SWIMMERS // 2                          # swimmers of shard 0 (ids 0..99)
+    future = 10**9
+    out = []
+
+    def request(step, shard, positions):
+        m = msgs.SampleRequest(step=step, shard_id=shard, dimension=2)
+        m.positions = _doubles(positions)
+        return m
+    good_positions = np.full(3 * count0 * 2, 1.0)
+    nan_positions = good_positions.copy()
+    nan_positions[7] = np.nan
+    out += [(topics.SAMPLE_REQUESTS, request(future, 0, np.ones(5)), "positions has 5 entries"),
+            (topics.SAMPLE_REQUESTS, request(future, 0, nan_positions), "positions holds non-finite"),
+            (topics.SAMPLE_REQUESTS, request(future, 7, good_positions), "shard_id 7 outside [0, 1]"),
+            (topics.SAMPLE_REQUESTS, request(0, 0, good_positions), "stale step 0")]
+
+    def samples(step, shard, values):
+        m = msgs.FlowSamples(step=step, time=0.0, dt=0.01, shard_id=shard, dimension=2, num_fields=3)
+        m.values = _doubles(values)
+        return m
+    good_values = np.zeros(3 * count0 * 3)
+    nan_values = good_values.copy()
+    nan_values[0] = np.nan
+    flow0 = topics.flow_samples(0)
+    out += [(flow0, samples(future, 0, np.zeros(4)), "values has 4 entries"),
+            (flow0, samples(future, 0, nan_values), "values holds non-finite"),
+            (flow0, samples(future, 1, good_values), "shard_id 1, this shard is 0"),
+            (flow0, samples(0, 0, good_values), "stale step 0")]
+
+    def q(num_states, values):
+        m = msgs.QMatrix(version=future, step=0, num_states=num_states, num_actions=4)
+        m.values = _doubles(values)
+        return m
+    out += [(topics.Q_MATRIX, q(5, np.zeros(20)), "Q is 5×4"),
+            (topics.Q_MATRIX, q(12, np.full(48, np.nan)), "values holds non-finite")]
+
+    def changes(step, shard, ids, reward):
+        m = msgs.StateChanges(step=step, time=0.0, shard_id=shard)
+        m.swimmer_id = array.array("Q", ids)
+        m.previous_state = array.array("H", [0] * len(ids))
+        m.action = array.array("H", [0] * len(ids))
+        m.next_state = array.array("H", [1] * len(ids))
+        m.reward = _doubles(reward)
+        m.terminal = [False] * len(ids)
+        return m
+    out += [(topics.STATE_CHANGES, changes(future, 0, [1, 2], [0.1]), "reward has 1 entries"),
+            (topics.STATE_CHANGES, changes(future, 0, [1], [np.nan]), "reward holds non-finite"),
+            (topics.STATE_CHANGES, changes(future, 0, [150], [0.1]), "outside shard 0's [0, 100)"),
+            (topics.STATE_CHANGES, changes(future, 9, [1], [0.1]), "shard_id 9 outside [0, 1]"),
+            (topics.STATE_CHANGES, changes(0, 0, [1], [0.1]), "stale step 0")]
+
+    def arrivals(step, ids, release, arrival, population=0):
+        m = msgs.Arrivals(step=step, time=0.0, shard_id=0)
+        m.swimmer_id = array.array("Q", ids)
+        m.population = array.array("B", [population] * len(ids))
+        m.release_time = _doubles(release)
+        m.arrival_time = _doubles(arrival)
+        return m
+    out += [(topics.ARRIVALS, arrivals(future, [10**6], [0.0], [1.0]), "outside shard 0's [0, 100)"),
+            (topics.ARRIVALS, arrivals(future, [3], [0.0], [np.nan]), "arrival_time holds non-finite"),
+            (topics.ARRIVALS, arrivals(future, [3, 4], [0.0], [1.0, 1.0]), "release_time has 1 entries"),
+            (topics.ARRIVALS, arrivals(0, [3], [0.0], [1.0]), "stale step 0")]
+    return out
+
+
+def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_context, spawn_built,
+                                                            run_built, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+
+    import turbswim_ros.msg as msgs
+    from turbswim_ros.nodes.graph_io import lockstep_qos, q_qos
+
+    config = write_config(tmp_path, graph={"max_steps": INJECT_STEPS, "log_samples_interval": 0})
+    process = spawn_built(launch_command(config, tmp_path / "runs", "injected", "--shards", "2"))
+    node = rclpy.create_node("bad_input_injector", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    try:
+        clocks = []
+        node.create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
+        bad = _bad_messages(msgs)
+        publishers = {}
+        for topic, msg, _ in bad:
+            if topic not in publishers:
+                qos = q_qos() if topic == topics.Q_MATRIX else lockstep_qos()
+                publishers[topic] = node.create_publisher(type(msg), topic, qos)
+        # inject once every receiver is connected and step 0 is well past (so "stale" is stale)
+        _spin_until(executor, lambda: len(clocks) >= 10 or process.poll() is not None, 120,
+                    "the graph to pass step 10")
+        assert process.poll() is None, "the graph ended before the injection:\n" + process.stdout.read()
+        _spin_until(executor, lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()),
+                    30, "the graph's subscriptions to match the injector")
+        for topic, msg, _ in bad:
+            publishers[topic].publish(msg)
+        _spin_until(executor, lambda: process.poll() is not None, 120, "the graph to finish")
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 0, f"the graph did not survive bad input (exit {process.returncode}):\n{out[-6000:]}"
+    for topic, msg, reason in bad:
+        kind = type(msg).__name__
+        assert re.search(rf"dropped {kind}\(.*{re.escape(reason)}", out), (
+            f"an injected {kind} on {topic} must be dropped with the reason '{reason}'; output:\n"
+            + "\n".join(line for line in out.splitlines() if "dropped" in line))
+    expected = {"flow_solver": 4, "swimmer_0": 6, "swimmer_1": 2, "learner": 9}
+    for name, count in expected.items():
+        assert re.search(rf"\[{name}\] .*done: .* {count} message\(s\) dropped", out), (
+            f"{name} must count {count} dropped message(s):\n"
+            + "\n".join(line for line in out.splitlines() if "done:" in line))
+    folder = tmp_path / "runs" / "injected"
+    got, _ = extract(run_built, tmp_path, folder)
+    assert_same_learning(got, engine_reference(steps=INJECT_STEPS),
+                         "graph with injected bad messages vs engine")
+
+
+def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, rclpy_context, spawn_built,
+                                                                    run_built, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from turbswim_ros.msg import ControlAction, ControlObservation
+    from turbswim_ros.nodes.graph_io import lockstep_qos
+
+    interval = 10
+    config = write_config(tmp_path, sections={"swimmers": {"controller": "external"}},
+                          graph={"max_steps": CONTROL_STEPS, "control_timeout_s": CONTROL_TIMEOUT_S,
+                                 "swimmer_states_interval": interval, "log_samples_interval": 0})
+    process = spawn_built(launch_command(config, tmp_path / "runs", "silent", "--shards", "1"))
+    node = rclpy.create_node("silent_controller", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    publisher = node.create_publisher(ControlAction, topics.control_action(0), lockstep_qos())
+
+    def answer(msg) -> None:
+        if msg.step >= ANSWERED_STEPS:
+            return                                            # the controller falls silent
+        count = len(msg.swimmer_id)
+        if msg.step == 3:                                     # first a bad answer, then the good one
+            bad = ControlAction(step=msg.step, shard_id=0)
+            bad.swimmer_id = array.array("Q", [10**6] * count)
+            bad.control_direction = msg.target_direction
+            bad.action = array.array("h", [-1]) * count
+            publisher.publish(bad)
+            skewed = ControlAction(step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id)
+            skewed.control_direction = _doubles(np.full(2 * count, 2.0))
+            skewed.action = array.array("h", [-1]) * count
+            publisher.publish(skewed)
+        good = ControlAction(step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id)
+        good.control_direction = msg.target_direction         # ô = T̂
+        good.action = array.array("h", [-1]) * count
+        publisher.publish(good)
+
+    node.create_subscription(ControlObservation, topics.control_observation(0), answer, lockstep_qos())
+    try:
+        _spin_until(executor, lambda: process.poll() is not None, 150, "the graph to finish")
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    out, _ = process.communicate(timeout=30)
+    assert process.returncode == 0, f"a silent controller must not stall the graph:\n{out[-6000:]}"
+    silent = CONTROL_STEPS - ANSWERED_STEPS
+    assert f"no ControlAction for step {ANSWERED_STEPS} within {CONTROL_TIMEOUT_S:g} s" in out and \
+        "naive fallback" in out, "each missing answer must be logged with the naive fallback:\n" + out[-4000:]
+    assert f"{silent} control timeout(s)" in out, (
+        f"the shard must count {silent} control timeouts:\n" + out[-3000:])
+    assert "not owned by shard 0" in out and "not unit vectors" in out, (
+        "bad ControlAction messages must be dropped with their reason:\n" + out[-3000:])
+    got, _ = extract(run_built, tmp_path, tmp_path / "runs" / "silent")
+    steps = [int(s) for s in got["state_steps"]]
+    want = engine_reference("naive", state_steps=set(steps), steps=CONTROL_STEPS)
+    assert_same_learning(got, want, "silent external controller vs internal naive")
+    assert steps == list(range(0, CONTROL_STEPS, interval))
+    for step in steps:
+        assert np.array_equal(got[f"position_{step}"], want["states"][step][0]), (
+            f"step {step}: with the naive fallback the positions must be those of controller naive")

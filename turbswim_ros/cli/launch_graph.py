@@ -1,0 +1,292 @@
+"""``launch_graph``: start the whole node graph from one YAML file, as separate processes.
+
+    python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml [--shards N]
+        [--controller external] [--steps N] [--set section.key=value ...]
+
+The YAML file is a ROS parameter file (``/**: ros__parameters: {run: ..., flow:
+..., swimmers: ..., states: ..., learning: ..., graph: ...}``) or a plain engine
+run file (the same sections without the wrapper). It is resolved and checked
+first (an invalid value stops here, exit status 2, with the parameter's name
+and allowed range); then the run folder ``<run.output>/<run.name>`` receives
+``params.yaml`` (every resolved parameter) and ``ros_params.yaml`` (the file the
+nodes read), and the nodes start: ``flow_solver``, ``swimmer`` × N
+(``-r __node:=swimmer_k -p shard_id:=k``), ``learner`` (which writes
+``graph.mcap``, ``arrivals.csv``, ``q_history.npz`` and ``summary.md/json``
+there) and, with ``--controller external``, ``naive_controller``. Each node's
+output is prefixed with its name; the learner's progress lines show the
+simulated time, the arrivals and the current mean T of smart and naive
+swimmers.
+
+Ctrl-C (SIGINT) or SIGTERM is forwarded to every node as SIGINT (the learner
+then finishes its MCAP file). The first node that fails stops the others; the
+command then names it and its exit status. DDS isolation comes from the
+environment like for any ROS program (``ROS_DOMAIN_ID``);
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` when unset.
+
+Exit status: 0 the run completed, 1 a node failed, 2 invalid parameters,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import yaml
+
+from ..core.params import ParameterError
+from ..core.shard import CONTROLLERS
+from ..io import run_folder
+from ..nodes.ros_params import resolve_sections, ros_parameter_file, unwrap_ros_parameters
+from .train import parse_overrides
+
+PACKAGE = "turbswim_ros"
+OPTIONAL_NODES = ("naive_controller",)
+"""Nodes that serve others and are stopped once the essential ones (solver, shards, learner) are done."""
+STOP_GRACE_S = 15.0
+
+
+@dataclass
+class GraphPlan:
+    """What will run: the resolved sections, the nodes' parameter file, the commands."""
+
+    sections: dict[str, dict[str, Any]]
+    ros_parameters: dict[str, Any]
+    num_shards: int
+    folder: Path | None = None
+    commands: dict[str, list[str]] = field(default_factory=dict)
+
+
+def load_graph_config(path: str | Path, overrides: Sequence[str] = ()) -> tuple[dict, dict]:
+    """(sections, node-level values) of a ROS parameter file or an engine run file, with ``--set``s."""
+    with open(path, encoding="utf-8") as handle:
+        document = yaml.safe_load(handle) or {}
+    sections, node_values = unwrap_ros_parameters(document)
+    for section, values in parse_overrides(overrides).items():
+        sections.setdefault(section, {}).update(values)
+    return sections, node_values
+
+
+def _saved_flow_shape(path: str) -> dict[str, Any]:
+    """``dimension`` and ``n`` of a saved flow (``run.flow_state``), which the shards must know."""
+    import json
+
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            saved = json.loads(str(data["params"]))
+    except FileNotFoundError:
+        raise ParameterError(f"parameter 'run.flow_state' = {path!r} is invalid: no such file") from None
+    return {"dimension": saved["dimension"], "n": saved["n"]}
+
+
+def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any], *,
+               shards: int | None = None, controller: str | None = None,
+               steps: int | None = None) -> GraphPlan:
+    """Resolve and check everything before any process starts (ParameterError names the parameter)."""
+    sections = {name: dict(values or {}) for name, values in sections.items()}
+    if controller is not None:
+        if controller not in CONTROLLERS:
+            raise ParameterError(f"parameter 'swimmers.controller' = {controller!r} is invalid: allowed "
+                                 f"one of {', '.join(map(repr, CONTROLLERS))}")
+        sections.setdefault("swimmers", {})["controller"] = controller
+    if steps is not None:
+        sections.setdefault("graph", {})["max_steps"] = int(steps)
+    flow_state = (sections.get("run") or {}).get("flow_state")
+    if flow_state:
+        for key, value in _saved_flow_shape(flow_state).items():
+            sections.setdefault("flow", {}).setdefault(key, value)
+    resolved = resolve_sections(sections)
+    num_shards = shards if shards is not None else node_values.get("num_shards",
+                                                                   resolved["run"]["num_shards"])
+    if isinstance(num_shards, bool) or not isinstance(num_shards, int) or not 1 <= num_shards <= 1024:
+        raise ParameterError(f"parameter 'num_shards' = {num_shards!r} is invalid: allowed an integer "
+                             "in [1, 1024]")
+    if num_shards > resolved["swimmers"]["num_swimmers"]:
+        raise ParameterError(f"parameter 'num_shards' = {num_shards} is invalid: allowed at most "
+                             f"swimmers.num_swimmers = {resolved['swimmers']['num_swimmers']}")
+    values = {k: v for k, v in node_values.items() if k not in ("num_shards", "shard_id")}
+    values["num_shards"] = num_shards
+    ros_parameters = ros_parameter_file({name: sections[name] for name in sections if sections[name]},
+                                        values)
+    return GraphPlan(resolved, ros_parameters, num_shards)
+
+
+def executable(name: str) -> list[str]:
+    """The command of one installed node: ``<prefix>/lib/turbswim_ros/<name>`` (ros2 run's lookup)."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        path = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    except Exception:                       # no ament index: run the module with this interpreter
+        pass
+    return [sys.executable, "-m", f"{PACKAGE}.nodes.{name}"]
+
+
+def node_commands(plan: GraphPlan, params_file: Path, folder: Path) -> dict[str, list[str]]:
+    """``{node name: argv}`` for every process of the graph."""
+    ros = ["--ros-args", "--params-file", str(params_file)]
+    commands = {"flow_solver": executable("flow_solver") + ros}
+    for k in range(plan.num_shards):
+        commands[f"swimmer_{k}"] = executable("swimmer") + ros + ["-r", f"__node:=swimmer_{k}",
+                                                                  "-p", f"shard_id:={k}"]
+    commands["learner"] = executable("learner") + ros + ["-p", f"output_dir:={folder}"]
+    if plan.sections["swimmers"]["controller"] == "external":
+        commands["naive_controller"] = executable("naive_controller") + ros
+    return commands
+
+
+def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | None = None) -> Path:
+    """Create the run folder and write ``params.yaml`` and ``ros_params.yaml``; fill ``plan.commands``."""
+    run = plan.sections["run"]
+    folder = run_folder.make_run_folder(output or run["output"], name or run["name"])
+    run_folder.write_params(folder, {**plan.sections, "graph_nodes": {"num_shards": plan.num_shards}})
+    params_file = folder / "ros_params.yaml"
+    params_file.write_text(yaml.safe_dump(plan.ros_parameters, sort_keys=False), encoding="utf-8")
+    plan.folder = folder.resolve()
+    plan.commands = node_commands(plan, params_file.resolve(), plan.folder)
+    return folder
+
+
+class GraphProcesses:
+    """The running nodes: output prefixed, first failure stops all, signals forwarded."""
+
+    def __init__(self, commands: dict[str, list[str]], out=sys.stdout) -> None:
+        self.commands, self.out = commands, out
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.threads: list[threading.Thread] = []
+        self.interrupted: int | None = None
+        self._lock = threading.Lock()
+
+    def _pump(self, name: str, stream) -> None:
+        for line in stream:
+            with self._lock:
+                self.out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
+                self.out.flush()
+        stream.close()
+
+    def start(self) -> None:
+        env = os.environ.copy()
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env["PYTHONUNBUFFERED"] = "1"
+        env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] {message}")
+        for name, command in self.commands.items():
+            # own session: a terminal's Ctrl-C reaches the nodes once, through us
+            process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                       stderr=subprocess.STDOUT, text=True, env=env,
+                                       start_new_session=True, bufsize=1)
+            self.processes[name] = process
+            thread = threading.Thread(target=self._pump, args=(name, process.stdout), daemon=True)
+            thread.start()
+            self.threads.append(thread)
+
+    def signal_all(self, signum: int = signal.SIGINT, names: Sequence[str] | None = None) -> None:
+        for name, process in self.processes.items():
+            if (names is None or name in names) and process.poll() is None:
+                try:
+                    process.send_signal(signum)
+                except ProcessLookupError:
+                    pass
+
+    def stop_all(self, names: Sequence[str] | None = None) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each after a grace period."""
+        for signum, grace in ((signal.SIGINT, STOP_GRACE_S), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            self.signal_all(signum, names)
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and any(
+                    p.poll() is None for n, p in self.processes.items() if names is None or n in names):
+                time.sleep(0.05)
+
+    def say(self, text: str) -> None:
+        with self._lock:
+            self.out.write(f"launch_graph: {text}\n")
+            self.out.flush()
+
+    def wait(self) -> int:
+        """Until the essential nodes are done (0), a node fails (1) or a signal arrives (130)."""
+        essential = [n for n in self.processes if n not in OPTIONAL_NODES]
+        while True:
+            if self.interrupted is not None:
+                self.say(f"signal {self.interrupted}: stopping every node")
+                self.stop_all()
+                return 130
+            for name, process in self.processes.items():
+                code = process.poll()
+                if code not in (None, 0):
+                    self.say(f"node '{name}' failed with exit code {code}; stopping the others")
+                    self.stop_all()
+                    return 1
+            if all(self.processes[n].poll() == 0 for n in essential):
+                others = [n for n in self.processes if n not in essential]
+                if others:
+                    self.stop_all(others)
+                return 0
+            time.sleep(0.05)
+
+    def join_output(self) -> None:
+        for thread in self.threads:
+            thread.join(timeout=5.0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="launch_graph", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", required=True, help="ROS parameter file or engine run file (YAML)")
+    parser.add_argument("--shards", type=int, default=None, help="number of swimmer shards "
+                        "(default: num_shards of the file, else run.num_shards)")
+    parser.add_argument("--controller", default=None, help="swimmers.controller: "
+                        + ", ".join(CONTROLLERS) + " (external adds the naive_controller node)")
+    parser.add_argument("--steps", type=int, default=None, help="graph.max_steps")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override one parameter (repeatable)")
+    parser.add_argument("--output", default=None, help="parent folder of the run folder (run.output)")
+    parser.add_argument("--name", default=None, help="run folder name (run.name)")
+    parser.add_argument("--dry-run", action="store_true", help="write the run folder and print the "
+                        "node commands without starting them")
+    args = parser.parse_args(argv)
+    try:
+        sections, node_values = load_graph_config(args.config, args.set)
+        plan = plan_graph(sections, node_values, shards=args.shards, controller=args.controller,
+                          steps=args.steps)
+    except (ParameterError, FileNotFoundError, yaml.YAMLError) as exc:
+        print(f"launch_graph: invalid parameter: {exc}", file=sys.stderr)
+        return 2
+    folder = prepare_run_folder(plan, args.output, args.name)
+    print(f"launch_graph: run folder {folder}", flush=True)
+    if args.dry_run:
+        for name, command in plan.commands.items():
+            print(f"{name}: {' '.join(command)}")
+        return 0
+    graph = GraphProcesses(plan.commands)
+
+    def forward(signum: int, frame: Any) -> None:
+        graph.interrupted = signum
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        graph.start()
+        status = graph.wait()
+    finally:
+        graph.join_output()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    summary = folder / "summary.md"
+    if status == 0 and summary.is_file():
+        print(summary.read_text(encoding="utf-8"), flush=True)
+    print(f"launch_graph: {'done' if status == 0 else 'stopped'}; run folder {folder}", flush=True)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""flow_solver: the node that owns the DNS and serves each shard the flow at its swimmers.
+
+    ros2 run turbswim_ros flow_solver --ros-args --params-file config/graph2d.yaml -p num_shards:=2
+    tools/env.sh .ws/install/turbswim_ros/lib/turbswim_ros/flow_solver --ros-args --params-file ...
+
+Start-up: builds the :class:`~turbswim_ros.core.flow.Flow` (or loads
+``run.flow_state``) with the flow generator of
+:func:`turbswim_ros.core.engine.split_seeds`, exactly as the in-process engine
+does, and publishes once, transient_local, the reference statistics (u_rms,
+ω_rms: they set V_s, B, ω₀ and τ_Ω) on :data:`topics.FLOW_REFERENCE`.
+
+Iteration ``n`` (``docs/protocol.md``): when every shard's
+``SampleRequest(n)`` is in, ``dt_n = flow.cfl_dt()``; one ``FlowSamples(n)``
+per shard (``Flow.sample`` at its positions, ``final`` set on the last
+iteration), ``/clock = t_n``, diagnostics with E(k) every
+``run.diagnostics_interval`` and vorticity snapshots every
+``graph.snapshot_interval``; *then* the DNS advances by ``dt_n`` and computes
+``dt_{n+1}``, while the shards integrate their swimmers (the flow never
+depends on them). The last iteration is the one with ``t_n + dt_n >= t_0 +
+run.duration·τ_Ω`` (the engine's rule) or ``n + 1 == graph.max_steps``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from .. import topics
+from ..core.engine import split_seeds
+from ..core.flow import Flow
+from ..core.params import ParameterError
+from ..io.records import (clock_record, flow_diagnostics_record, parameters_record,
+                          vorticity_snapshot_record)
+from .graph_io import (Rejected, check_step, fill, flow_samples_record, latched_qos, lockstep_qos,
+                       positions_from_request, shard_bounds)
+from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
+from .runner import GraphNode, StopFlag, run_node
+
+NODE_NAME = "flow_solver"
+SECTIONS = ("run", "flow", "swimmers", "graph")
+
+
+class FlowSolver(GraphNode):
+    """The DNS behind the swimmers, stepped in lockstep with the shards' sample requests."""
+
+    def __init__(self, stop: StopFlag) -> None:
+        super().__init__(NODE_NAME, stop)
+        from turbswim_ros.msg import FlowDiagnostics, FlowSamples, SampleRequest, VorticitySnapshot
+
+        self._msg = {"samples": FlowSamples, "diagnostics": FlowDiagnostics,
+                     "snapshot": VorticitySnapshot}
+        self.sections, given = declare_sections(self, SECTIONS)
+        self.num_shards = declare_node_parameter(self, NUM_SHARDS)
+        run, graph = self.sections["run"], self.sections["graph"]
+        self.timeout_s = graph["timeout_s"]
+        self.max_steps = graph["max_steps"]
+        self.diagnostics_interval = run["diagnostics_interval"]
+        self.snapshot_interval = graph["snapshot_interval"]
+
+        self.flow = self._build_flow(run, given["flow"])
+        stats = self.flow.reference_statistics or self.flow.diagnostics()
+        self.u_rms, self.omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])
+        self.tau_omega = 1.0 / self.omega_rms
+        self.start_time = self.flow.time
+        self.end_time = self.start_time + run["duration"] * self.tau_omega
+        self.decimation = graph["snapshot_decimation"] or max(1, self.flow.n // 128)
+        self.dim = self.flow.dim
+        bounds = shard_bounds(self.sections["swimmers"]["num_swimmers"], self.num_shards)
+        self.counts = np.diff(bounds)
+
+        lockstep = lockstep_qos()
+        self.sample_publishers = [self.create_publisher(FlowSamples, topics.flow_samples(k), lockstep)
+                                  for k in range(self.num_shards)]
+        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK, lockstep)
+        self.diagnostics_publisher = self.create_publisher(FlowDiagnostics, topics.FLOW_DIAGNOSTICS,
+                                                           lockstep)
+        self.snapshot_publisher = self.create_publisher(VorticitySnapshot, topics.VORTICITY_SNAPSHOT,
+                                                        lockstep)
+        self.reference_publisher = self.create_publisher(FlowDiagnostics, topics.FLOW_REFERENCE,
+                                                         latched_qos())
+        self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
+        self.create_subscription(SampleRequest, topics.SAMPLE_REQUESTS, self.on_request, lockstep)
+
+        self.step = 0
+        self.requests: dict[int, np.ndarray] = {}
+        self._publish_parameters()
+        self._publish_reference(stats)
+
+    # -- start-up ----------------------------------------------------------
+    def _build_flow(self, run: dict[str, Any], given_flow: dict[str, Any]) -> Flow:
+        """The engine's construction: load ``run.flow_state`` or build from the flow section; flow RNG."""
+        rng = split_seeds(run["seed"])["flow"]
+        if run["flow_state"]:
+            try:
+                flow = Flow.load(run["flow_state"], overrides=given_flow)
+            except FileNotFoundError:
+                raise ParameterError(f"parameter 'run.flow_state' = {run['flow_state']!r} is invalid: "
+                                     "no such file") from None
+            declared = self.sections["flow"]
+            if (flow.dim, flow.n) != (declared["dimension"], declared["n"]):
+                raise ParameterError(
+                    f"parameter 'flow.dimension' = {declared['dimension']} / 'flow.n' = {declared['n']} "
+                    f"is invalid: run.flow_state holds a {flow.dim}D flow of n = {flow.n}; set both in "
+                    "the flow section (the shards read them)")
+        else:
+            flow = Flow(given_flow, rng=rng)
+        flow.rng = rng
+        return flow
+
+    def _publish_parameters(self) -> None:
+        values = {**self.sections, "num_shards": self.num_shards}
+        self.parameters_publisher.publish(fill(String(), parameters_record(self.get_name(), values)))
+
+    def _publish_reference(self, stats: dict[str, float]) -> None:
+        k, E = self.flow.spectrum()
+        diag = {**stats, "time": self.flow.time, "dt": self.flow.cfl_dt(), "tau_omega": self.tau_omega}
+        msg = fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, 0))
+        self.reference_publisher.publish(msg)
+        self.get_logger().info(
+            f"flow {self.dim}D n={self.flow.n}: u_rms={self.u_rms:.6g} omega_rms={self.omega_rms:.6g} "
+            f"tau_omega={self.tau_omega:.6g}; run to t={self.end_time:.6g}"
+            + (f" or {self.max_steps} steps" if self.max_steps else ""))
+
+    # -- input -------------------------------------------------------------
+    def on_request(self, msg: Any) -> None:
+        """Keep a shard's positions for the current step; drop anything else (counted, logged)."""
+        what = f"SampleRequest(step {msg.step}, shard {msg.shard_id})"
+        try:
+            positions = positions_from_request(msg, num_shards=self.num_shards, dim=self.dim,
+                                               counts=self.counts, length=self.flow.length)
+            check_step(int(msg.step), self.step)
+            if int(msg.shard_id) in self.requests:
+                raise Rejected("a second request of this shard for this step")
+        except Rejected as exc:
+            self.drop(what, str(exc))
+            return
+        self.requests[int(msg.shard_id)] = positions.copy()
+
+    # -- the lockstep --------------------------------------------------------
+    def run(self) -> None:
+        flow = self.flow
+        missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
+        self.spin_until(lambda: len(self.requests) == self.num_shards,
+                        f"SampleRequest(step 0) from every shard (missing {missing()})")
+        # Everything published from now on is volatile: be sure it has readers.
+        self.wait_matched([(p, f"swimmer shard {k}") for k, p in enumerate(self.sample_publishers)]
+                          + [(self.clock_publisher, "the learner"),
+                             (self.diagnostics_publisher, "the learner"),
+                             (self.snapshot_publisher, "the learner")])
+        dt = flow.cfl_dt()
+        while True:
+            n = self.step
+            self.spin_until(lambda: len(self.requests) == self.num_shards,
+                            f"SampleRequest(step {n}) from every shard (missing {missing()})")
+            time = flow.time
+            final = time + dt >= self.end_time or (self.max_steps > 0 and n + 1 == self.max_steps)
+            for shard in range(self.num_shards):
+                samples = flow.sample(self.requests[shard])
+                record = flow_samples_record(n, time, dt, shard, samples, self.u_rms, self.omega_rms, final)
+                self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
+            self.clock_publisher.publish(fill(Clock(), clock_record(time)))
+            if n % self.diagnostics_interval == 0:
+                k, E = flow.spectrum()
+                diag = {**flow.diagnostics(), "time": time, "dt": dt}
+                self.diagnostics_publisher.publish(
+                    fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, n)))
+            if self.snapshot_interval and n % self.snapshot_interval == 0:
+                self.snapshot_publisher.publish(
+                    fill(self._msg["snapshot"](), vorticity_snapshot_record(flow, n, self.decimation)))
+            self.requests.clear()
+            self.step = n + 1
+            flow.step(dt)                    # overlaps with the shards' sensing and integration
+            if final:
+                break
+            dt = flow.cfl_dt()
+        self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))
+        self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
+                               f"{self.dropped} message(s) dropped")
+        self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,
+                                                      self.snapshot_publisher])
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    """Entry point of the ``flow_solver`` executable."""
+    sys.exit(run_node(NODE_NAME, FlowSolver, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""What every node of the graph shares: start-up, bounded waits, signals, exit status.
+
+:class:`GraphNode` is an rclpy ``Node`` with its own ``SingleThreadedExecutor``
+(``EventsExecutor`` hangs in these wheels, ``shared/notes/ros2-from-pypi.md``)
+and a manual spin loop: a node's ``run()`` is plain sequential code (publish,
+then :meth:`GraphNode.spin_until` the messages the protocol needs), which
+keeps the lockstep protocol readable as the sequence diagram in
+``docs/protocol.md``. Every wait is bounded by ``graph.timeout_s``: a node
+whose peer vanished exits with an error that names what it waited for,
+instead of hanging forever.
+
+Signals: rclpy is initialised without its own handlers; SIGINT and SIGTERM set
+a flag that the spin loop checks at every turn (at most 50 ms later), so a
+node stops at a safe point (the learner finishes its MCAP file there, never
+in the middle of a record). A second signal raises ``KeyboardInterrupt`` at
+once.
+
+Exit status (``launch_graph`` reports it): 0 done or stopped by a signal,
+1 runtime error (timeout, lost peer), 2 invalid parameter (the message names
+the parameter and its allowed range).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+import traceback
+from typing import Any, Callable, Iterable, Sequence
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from ..core.params import ParameterError
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_PARAMETER = 2
+
+_POLL_S = 0.05
+
+
+class GraphError(RuntimeError):
+    """The node cannot go on (a timeout, a lost peer); it exits with status 1 and this text."""
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: the node stops at the next safe point."""
+
+
+class StopFlag:
+    """Set by the signal handlers; read by the spin loop."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+
+class GraphNode(Node):
+    """A node of the graph: one executor, bounded waits, a stop flag."""
+
+    def __init__(self, name: str, stop: StopFlag, **kwargs: Any) -> None:
+        super().__init__(name, automatically_declare_parameters_from_overrides=True, **kwargs)
+        self.stop = stop
+        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_.add_node(self)
+        self.timeout_s = 60.0
+        self.dropped = 0
+
+    # -- waiting -------------------------------------------------------
+    def spin_once(self, timeout: float = _POLL_S) -> None:
+        """Run the callbacks ready now (or wait up to ``timeout`` s for one)."""
+        self.executor_.spin_once(timeout_sec=timeout)
+        if self.stop:
+            raise Interrupted
+
+    def spin_until(self, ready: Callable[[], bool], what: str, timeout: float | None = None) -> float:
+        """Spin until ``ready()``; :class:`GraphError` naming ``what`` after ``timeout`` s (graph.timeout_s)."""
+        limit = self.timeout_s if timeout is None else timeout
+        start = time.monotonic()
+        deadline = start + limit
+        while not ready():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise GraphError(f"timed out after {limit:g} s (graph.timeout_s) waiting for {what}")
+            self.spin_once(min(_POLL_S, remaining))
+        return time.monotonic() - start
+
+    def spin_for(self, seconds: float) -> None:
+        """Keep serving callbacks for ``seconds`` (e.g. to collect stragglers at the end)."""
+        deadline = time.monotonic() + seconds
+        while (remaining := deadline - time.monotonic()) > 0:
+            self.spin_once(min(_POLL_S, remaining))
+
+    def wait_matched(self, endpoints: Iterable[tuple[Any, str]]) -> None:
+        """Wait until each publisher has a subscriber and each subscription a publisher.
+
+        Volatile reliable messages sent before a match are lost, so a node
+        starts the lockstep only when every topic it talks on is connected.
+        """
+        for endpoint, peer in endpoints:
+            count = (endpoint.get_subscription_count if hasattr(endpoint, "get_subscription_count")
+                     else endpoint.get_publisher_count)
+            self.spin_until(lambda: count() >= 1,
+                            f"{peer} on {endpoint.topic_name} (no matching endpoint)")
+
+    def wait_all_acked(self, publishers: Sequence[Any], timeout: float = 5.0) -> None:
+        """Before exiting: let reliable publishers deliver what they sent (bounded)."""
+        from rclpy.duration import Duration
+
+        for publisher in publishers:
+            try:
+                publisher.wait_for_all_acked(Duration(seconds=timeout))
+            except Exception:                   # a peer that already left: nothing to deliver
+                pass
+
+    # -- dropped input -------------------------------------------------
+    def drop(self, what: str, reason: str) -> None:
+        """Count and log a message from outside that is dropped (never raised)."""
+        self.dropped += 1
+        if self.dropped <= 20 or self.dropped % 100 == 0:
+            self.get_logger().warning(f"dropped {what}: {reason} ({self.dropped} dropped so far)")
+
+    def close(self) -> None:
+        """Release what the node holds (subclasses extend)."""
+
+
+def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[str] | None = None) -> int:
+    """Initialise rclpy, build the node with ``factory(stop)``, call its ``run()``; return the exit status.
+
+    ``ParameterError`` at start-up gives status 2 with the parameter's name and
+    range on stderr; :class:`GraphError` status 1; a signal stops the node
+    cleanly (status 0). ``close()`` always runs.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopFlag()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, stop.handler)
+    node = None
+    status = EXIT_OK
+    try:
+        node = factory(stop)
+        node.run()
+    except ParameterError as exc:
+        print(f"{program}: invalid parameter: {exc}", file=sys.stderr, flush=True)
+        status = EXIT_PARAMETER
+    except GraphError as exc:
+        print(f"{program}: error: {exc}", file=sys.stderr, flush=True)
+        status = EXIT_ERROR
+    except (Interrupted, KeyboardInterrupt):
+        print(f"{program}: stopped by signal", file=sys.stderr, flush=True)
+    except Exception:                                   # a bug: say where, exit 1
+        traceback.print_exc()
+        status = EXIT_ERROR
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except Exception:
+                traceback.print_exc()
+                status = status or EXIT_ERROR
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()
+    return status
+
+
+__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "Interrupted", "StopFlag",
+           "GraphNode", "run_node"]

@@ -1,0 +1,278 @@
+"""swimmer: one shard of swimmers (masters, their slaves, naive) as a node.
+
+    ros2 run turbswim_ros swimmer --ros-args --params-file config/graph2d.yaml \\
+        -r __node:=swimmer_0 -p shard_id:=0 -p num_shards:=2
+
+The shard owns the swimmers of global ids ``[b_k, b_{k+1})`` of both
+populations (:class:`~turbswim_ros.core.shard.SwimmerShard`, the code the
+in-process engine runs) and knows only what is sampled at its swimmers: it
+never sees the flow field. Its random streams are keyed by swimmer id, so the
+results do not depend on the number of shards.
+
+Iteration ``n`` (``docs/protocol.md``): ``SwimmerStates(n)`` every
+``graph.swimmer_states_interval`` steps, ``SampleRequest(n)``; then with
+``FlowSamples(n)`` and the ``QMatrix`` of version ``v_0 + n`` (the updates
+of iterations ``< n``, the engine's semantics) it senses, publishes
+``StateChanges(n)`` always (the step-complete signal; ``num_arrivals`` and
+``final`` included) and ``Arrivals(n)`` when there are any; with
+``controller: external`` it publishes ``ControlObservation(n)`` and waits up
+to ``graph.control_timeout_s`` for ``ControlAction(n)`` (else a warning and
+the naive ô = T̂ for the swimmers it does not steer); then it integrates its
+swimmers over ``dt_n``. Malformed input is counted, logged and dropped;
+``ShardStatus`` reports the counts.
+"""
+
+from __future__ import annotations
+
+import sys
+import time as wallclock
+from typing import Any, Sequence
+
+import numpy as np
+from std_msgs.msg import String
+
+from .. import topics
+from ..core.engine import split_seeds
+from ..core.params import Parameter, ParameterError
+from ..core.shard import SwimmerShard
+from ..core.states import state_space as make_state_space
+from ..io.records import arrivals_record, parameters_record, swimmer_states_record
+from .graph_io import (Rejected, control_from_message, control_observation_record, fill, latched_qos,
+                       lockstep_qos, q_from_message, q_qos, sample_request_record,
+                       samples_from_message, shard_status_record, state_changes_message_record)
+from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
+from .runner import GraphNode, StopFlag, run_node
+
+NODE_NAME = "swimmer"
+SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
+SHARD_ID = Parameter("shard_id", 0, "index of this shard, in [0, num_shards - 1]", kind="int", low=0)
+
+
+class Swimmer(GraphNode):
+    """A shard of swimmers driven by the flow solver's samples and the learner's Q matrix."""
+
+    def __init__(self, stop: StopFlag) -> None:
+        super().__init__(NODE_NAME, stop)
+        from turbswim_ros.msg import (Arrivals, ControlAction, ControlObservation, FlowDiagnostics,
+                                      FlowSamples, QMatrix, SampleRequest, ShardStatus, StateChanges,
+                                      SwimmerStates)
+
+        self._msg = {"request": SampleRequest, "changes": StateChanges, "arrivals": Arrivals,
+                     "states": SwimmerStates, "status": ShardStatus, "observation": ControlObservation}
+        self.sections, self.given = declare_sections(self, SECTIONS)
+        self.num_shards = declare_node_parameter(self, NUM_SHARDS)
+        self.shard_id = declare_node_parameter(self, SHARD_ID)
+        if self.shard_id >= self.num_shards:
+            raise ParameterError(f"parameter 'shard_id' = {self.shard_id} is invalid: allowed an integer "
+                                 f"in [0, {self.num_shards - 1}] (num_shards = {self.num_shards})")
+        graph = self.sections["graph"]
+        self.timeout_s = graph["timeout_s"]
+        self.control_timeout_s = graph["control_timeout_s"]
+        self.states_interval = graph["swimmer_states_interval"]
+        self.status_interval = graph["status_interval"]
+        self.controller = self.sections["swimmers"]["controller"]
+        flow = self.sections["flow"]
+        self.dim, self.length = flow["dimension"], flow["length"]
+        self.num_fields = self.dim + (1 if self.dim == 2 else 3)
+        self.state_space = make_state_space(self.dim, **self.sections["states"])
+        self.seed = split_seeds(self.sections["run"]["seed"])["swimmers"]
+        self.shard: SwimmerShard | None = None      # built when the reference statistics arrive
+
+        k = self.shard_id
+        lockstep = lockstep_qos()
+        self.request_publisher = self.create_publisher(SampleRequest, topics.SAMPLE_REQUESTS, lockstep)
+        self.changes_publisher = self.create_publisher(StateChanges, topics.STATE_CHANGES, lockstep)
+        self.arrivals_publisher = self.create_publisher(Arrivals, topics.ARRIVALS, lockstep)
+        self.states_publisher = self.create_publisher(SwimmerStates, topics.SWIMMER_STATES, lockstep)
+        self.status_publisher = self.create_publisher(ShardStatus, topics.SHARD_STATUS, lockstep)
+        self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
+        self.samples_subscription = self.create_subscription(FlowSamples, topics.flow_samples(k),
+                                                             self.on_samples, lockstep)
+        self.q_subscription = self.create_subscription(QMatrix, topics.Q_MATRIX, self.on_q, q_qos())
+        self.create_subscription(FlowDiagnostics, topics.FLOW_REFERENCE, self.on_reference, latched_qos())
+        self.external = self.controller == "external"
+        if self.external:
+            self.observation_publisher = self.create_publisher(ControlObservation,
+                                                               topics.control_observation(k), lockstep)
+            self.action_subscription = self.create_subscription(ControlAction, topics.control_action(k),
+                                                                self.on_action, lockstep)
+
+        self.step = 0
+        self.reference: Any = None
+        self.samples: Any = None                 # FlowSamples of the current step
+        self.q_base: int | None = None           # version of the first Q received (0 for a fresh learner)
+        self.q_versions: dict[int, np.ndarray] = {}
+        self.action: Any = None                  # (rows, directions, actions) of the current step
+        self.awaiting_action = False
+        self.reported_changes = 0
+        self.reported_arrivals = 0
+        self.control_timeouts = 0
+        self.parameters_publisher.publish(fill(String(), parameters_record(
+            self.get_name(), {**self.sections, "num_shards": self.num_shards, "shard_id": k})))
+
+    # -- input ---------------------------------------------------------------
+    def on_reference(self, msg: Any) -> None:
+        if not (np.isfinite(msg.u_rms) and np.isfinite(msg.omega_rms) and msg.u_rms > 0 and msg.omega_rms > 0):
+            self.drop("reference statistics", f"u_rms={msg.u_rms}, omega_rms={msg.omega_rms} not positive")
+            return
+        if self.reference is None:
+            self.reference = msg
+
+    def on_samples(self, msg: Any) -> None:
+        what = f"FlowSamples(step {msg.step}, shard {msg.shard_id})"
+        try:
+            if self.shard is None:
+                raise Rejected("the shard is not started yet")
+            if self.samples is not None and int(msg.step) == self.step:
+                raise Rejected("a second FlowSamples for this step")
+            samples_from_message(msg, shard_id=self.shard_id, step=self.step,
+                                 count=self.shard.num_local, num_fields=self.num_fields)
+        except Rejected as exc:
+            self.drop(what, str(exc))
+            return
+        self.samples = msg
+
+    def on_q(self, msg: Any) -> None:
+        version = int(msg.version)
+        what = f"QMatrix(version {version})"
+        try:
+            q = q_from_message(msg, num_states=self.state_space.num_states,
+                               num_actions=self.state_space.num_actions)
+            if self.q_base is not None and version < self.q_base + self.step:
+                raise Rejected(f"stale version; this shard is at step {self.step}")
+        except Rejected as exc:
+            self.drop(what, str(exc))
+            return
+        if self.q_base is None:
+            self.q_base = version
+        self.q_versions.setdefault(version, q)
+
+    def on_action(self, msg: Any) -> None:
+        what = f"ControlAction(step {msg.step}, shard {msg.shard_id})"
+        try:
+            if self.shard is None:
+                raise Rejected("the shard is not started yet")
+            action = control_from_message(msg, shard_id=self.shard_id, step=self.step,
+                                          ids=self.shard.master.ids, dim=self.dim,
+                                          num_actions=self.state_space.num_actions)
+            if not self.awaiting_action or self.action is not None:
+                raise Rejected(f"no observation awaits an answer (shard at step {self.step})")
+            self.action = action
+        except Rejected as exc:
+            self.drop(what, str(exc))
+
+    # -- start-up --------------------------------------------------------------
+    def _start(self) -> None:
+        self.spin_until(lambda: self.reference is not None,
+                        f"the flow solver's reference statistics on {topics.FLOW_REFERENCE}")
+        ref = self.reference
+        self.shard = SwimmerShard(self.given["swimmers"], self.state_space, dim=self.dim,
+                                  length=self.length, seed=self.seed, u_rms=float(ref.u_rms),
+                                  omega_rms=float(ref.omega_rms),
+                                  epsilon=self.sections["learning"]["epsilon"], shard_id=self.shard_id,
+                                  num_shards=self.num_shards, time=float(ref.time))
+        self.time = float(ref.time)
+        self.spin_until(lambda: self.q_base is not None, f"the learner's first Q matrix on {topics.Q_MATRIX}")
+        endpoints = [(self.request_publisher, "the flow solver"), (self.changes_publisher, "the learner"),
+                     (self.arrivals_publisher, "the learner"), (self.status_publisher, "the learner"),
+                     (self.samples_subscription, "the flow solver")]
+        if self.states_interval:
+            endpoints.append((self.states_publisher, "the learner"))
+        if self.external:
+            endpoints += [(self.observation_publisher, "an external controller"),
+                          (self.action_subscription, "an external controller")]
+        self.wait_matched(endpoints)
+        self.get_logger().info(
+            f"shard {self.shard_id}/{self.num_shards}: {self.shard.num_local} smart + "
+            f"{self.shard.num_local} naive swimmers (ids {self.shard.master.ids[:1].tolist()}..), "
+            f"controller {self.controller}")
+
+    # -- the lockstep ----------------------------------------------------------
+    def run(self) -> None:
+        self._start()
+        shard = self.shard
+        while True:
+            n = self.step
+            if self.states_interval and n % self.states_interval == 0:
+                self.states_publisher.publish(fill(self._msg["states"](),
+                                                   swimmer_states_record(shard, n, self.time)))
+            self.request_publisher.publish(fill(self._msg["request"](), sample_request_record(
+                n, self.time, self.shard_id, shard.sample_positions())))
+            version = self.q_base + n
+            self.spin_until(lambda: self.samples is not None and version in self.q_versions,
+                            f"FlowSamples(step {n}) from the flow solver and QMatrix(version {version}) "
+                            "from the learner")
+            msg = self.samples
+            time, dt, final = float(msg.time), float(msg.dt), bool(msg.final)
+            samples = np.frombuffer(msg.values, dtype=np.float64).reshape(-1, self.num_fields)
+            q = self.q_versions.pop(version) if self.controller == "adversarial_q" else None
+            for old in [v for v in self.q_versions if v <= version]:
+                del self.q_versions[old]
+            result = shard.sense(samples, n, time, dt, q)
+            arrivals = result.arrivals
+            self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_message_record(
+                result.state_changes, time, self.shard_id, len(arrivals), final)))
+            if len(arrivals):
+                self.arrivals_publisher.publish(fill(self._msg["arrivals"](),
+                                                     arrivals_record(arrivals, n, time, self.shard_id)))
+            self.reported_changes += len(result.state_changes)
+            self.reported_arrivals += len(arrivals)
+            if self.external:
+                self._external_control(result, n)
+            shard.advance(dt)
+            self.samples = None
+            self.time = time + dt                      # t_{n+1}, as the flow computes it
+            if final or (n + 1) % self.status_interval == 0:
+                self._publish_status(n, time)
+            if final:
+                break
+            self.step = n + 1
+        self.get_logger().info(f"done: {self.step + 1} steps, {self.reported_arrivals} arrivals, "
+                               f"{self.dropped} message(s) dropped, {self.control_timeouts} control timeout(s)")
+        self.wait_all_acked([self.changes_publisher, self.arrivals_publisher, self.status_publisher,
+                             self.states_publisher])
+
+
+    def _external_control(self, result: Any, n: int) -> None:
+        """Publish the observation, wait for the controller's answer (bounded), impose it."""
+        shard = self.shard
+        self.action, self.awaiting_action = None, True
+        self.observation_publisher.publish(fill(self._msg["observation"](),
+                                                control_observation_record(result.observation,
+                                                                           self.shard_id)))
+        deadline = wallclock.monotonic() + self.control_timeout_s
+        while self.action is None and wallclock.monotonic() < deadline:
+            self.spin_once(min(0.05, max(deadline - wallclock.monotonic(), 0.0)))
+        self.awaiting_action = False
+        if self.action is None:
+            self.control_timeouts += 1
+            if self.control_timeouts <= 10 or self.control_timeouts % 100 == 0:
+                self.get_logger().warning(
+                    f"no ControlAction for step {n} within {self.control_timeout_s:g} s "
+                    f"(graph.control_timeout_s): naive fallback ô = T̂ for all "
+                    f"{shard.num_local} swimmers ({self.control_timeouts} timeout(s) so far)")
+            return
+        rows, directions, actions = self.action
+        control = shard.master.control.copy()           # ô = T̂ for swimmers the answer leaves out
+        by_action = actions >= 0
+        control[rows[~by_action]] = directions[~by_action]
+        if by_action.any():
+            obs = result.observation
+            chosen = rows[by_action]
+            control[chosen] = self.state_space.control_direction(
+                actions[by_action], obs.target_direction[chosen], obs.vorticity[chosen])
+        shard.set_control_directions(control)
+
+    def _publish_status(self, n: int, time: float) -> None:
+        self.status_publisher.publish(fill(self._msg["status"](), shard_status_record(
+            n, time, self.shard_id, self.num_shards, 3 * self.shard.num_local, self.reported_changes,
+            self.reported_arrivals, self.dropped)))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    """Entry point of the ``swimmer`` executable."""
+    sys.exit(run_node(NODE_NAME, Swimmer, args))
+
+
+if __name__ == "__main__":
+    main()
