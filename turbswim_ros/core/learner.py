@@ -24,6 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .columns import ColumnStore
 from .params import Parameter, resolve
 from .qlearning import PARAMETERS as QLEARNING_PARAMETERS
 from .qlearning import StateChanges, arbitrate, bellman_update
@@ -74,37 +75,6 @@ def _no_updates() -> AppliedUpdates:
     return AppliedUpdates(**columns)
 
 
-class _Columns:
-    """Growable column store (amortised O(1) append of array batches)."""
-
-    def __init__(self, dtypes: Mapping[str, Any], capacity: int = 1024) -> None:
-        self._dtypes = dict(dtypes)
-        self._size = 0
-        self._data = {name: np.empty(capacity, dtype) for name, dtype in self._dtypes.items()}
-
-    def __len__(self) -> int:
-        return self._size
-
-    def append(self, columns: Mapping[str, np.ndarray]) -> None:
-        count = len(next(iter(columns.values())))
-        if count == 0:
-            return
-        needed = self._size + count
-        capacity = len(next(iter(self._data.values())))
-        if needed > capacity:
-            capacity = max(needed, 2 * capacity)
-            for name, old in self._data.items():
-                new = np.empty(capacity, old.dtype)
-                new[:self._size] = old[:self._size]
-                self._data[name] = new
-        for name in self._dtypes:
-            self._data[name][self._size:needed] = columns[name]
-        self._size = needed
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {name: column[:self._size].copy() for name, column in self._data.items()}
-
-
 _NO_UPDATES = _no_updates()
 
 
@@ -124,7 +94,7 @@ class UpdateHistory:
     """Every applied update (columns of :data:`AppliedUpdates`) and the periodic Q snapshots."""
 
     def __init__(self) -> None:
-        self._updates = _Columns(_UPDATE_COLUMNS)
+        self._updates = ColumnStore(_UPDATE_COLUMNS)
         self._snapshot_version: list[int] = []
         self._snapshot_step: list[int] = []
         self._snapshot_q: list[np.ndarray] = []

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as scipy_stats
 
+from .columns import ColumnStore
 from .params import Parameter
 
 MASTER = SMART = 0
@@ -59,11 +60,10 @@ class ArrivalLog:
     """
 
     def __init__(self, capacity: int = 1024) -> None:
-        self._size = 0
-        self._data = {name: np.empty(capacity, dtype) for name, dtype in _ARRIVAL_COLUMNS.items()}
+        self._columns = ColumnStore(_ARRIVAL_COLUMNS, capacity)
 
     def __len__(self) -> int:
-        return self._size
+        return len(self._columns)
 
     def append(self, swimmer_id: np.ndarray, population: np.ndarray | int, release_time: np.ndarray,
                arrival_time: np.ndarray) -> None:
@@ -80,34 +80,24 @@ class ArrivalLog:
                              "slaves never arrive in the statistics")
         if np.any(arrival_time < release_time):
             raise ValueError("an arrival precedes its release: travel time T would be negative")
-        count = swimmer_id.size
-        needed = self._size + count
-        capacity = self._data["swimmer_id"].size
-        if needed > capacity:
-            capacity = max(needed, 2 * capacity)
-            for name, old in self._data.items():
-                new = np.empty(capacity, old.dtype)
-                new[:self._size] = old[:self._size]
-                self._data[name] = new
-        for name, column in zip(_ARRIVAL_COLUMNS, (swimmer_id, population, release_time, arrival_time)):
-            self._data[name][self._size:needed] = column
-        self._size = needed
+        self._columns.append(dict(zip(_ARRIVAL_COLUMNS, (swimmer_id, population, release_time,
+                                                          arrival_time))))
 
     @property
     def swimmer_id(self) -> np.ndarray:
-        return self._data["swimmer_id"][:self._size]
+        return self._columns.view("swimmer_id")
 
     @property
     def population(self) -> np.ndarray:
-        return self._data["population"][:self._size]
+        return self._columns.view("population")
 
     @property
     def release_time(self) -> np.ndarray:
-        return self._data["release_time"][:self._size]
+        return self._columns.view("release_time")
 
     @property
     def arrival_time(self) -> np.ndarray:
-        return self._data["arrival_time"][:self._size]
+        return self._columns.view("arrival_time")
 
     @property
     def travel_time(self) -> np.ndarray:
@@ -120,7 +110,7 @@ class ArrivalLog:
         return self.arrival_time[mask], self.travel_time[mask]
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {name: self._data[name][:self._size].copy() for name in _ARRIVAL_COLUMNS}
+        return self._columns.arrays()
 
     @classmethod
     def from_arrays(cls, data: Any) -> "ArrivalLog":

@@ -1,0 +1,124 @@
+"""The in-process engine: reproducibility, shard invariance, the paper's arbitration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from turbswim_ros.core.engine import Engine, build_flow, cached_flow_path, split_seeds
+from turbswim_ros.core.params import ParameterError
+
+
+def config(seed: int = 7, *, shards: int = 1, **learning) -> dict:
+    return {
+        "run": {"seed": seed, "num_shards": shards, "diagnostics_interval": 50},
+        "flow": {"n": 32, "nu": 0.01, "forcing_k_min": 2.0, "forcing_k_max": 4.0},
+        "swimmers": {"num_swimmers": 120, "swim_speed_ratio": 1.5, "reorientation_ratio": 0.2},
+        "learning": {"epsilon": 0.2, **learning},
+    }
+
+
+def run(cfg: dict, steps: int = 250) -> Engine:
+    engine = Engine(cfg)
+    records = [engine.step() for _ in range(steps)]
+    engine.records = records
+    return engine
+
+
+def history(engine: Engine) -> dict[str, np.ndarray]:
+    return engine.learner.history.updates()
+
+
+def test_same_seed_gives_bitwise_identical_arrivals_and_q_history():
+    a, b = run(config()), run(config())
+    assert len(a.arrivals) > 0 and len(history(a)["step"]) > 50
+    for name in ("swimmer_id", "population", "release_time", "arrival_time"):
+        assert np.array_equal(getattr(a.arrivals, name), getattr(b.arrivals, name)), (
+            f"reproducibility: arrivals.{name} differ for the same seed")
+    for name, column in history(a).items():
+        assert np.array_equal(column, history(b)[name]), f"reproducibility: Q history '{name}' differs"
+    assert np.array_equal(a.learner.q, b.learner.q)
+    assert np.array_equal(a.flow.state_hat, b.flow.state_hat)
+
+
+def test_different_seed_gives_a_different_run():
+    a, b = run(config(7), 150), run(config(8), 150)
+    assert not np.array_equal(a.flow.state_hat, b.flow.state_hat), "the forcing stream must follow the seed"
+    assert not np.array_equal(a.shards[0].master.target, b.shards[0].master.target), (
+        "the swimmers' release stream must follow the seed")
+
+
+def test_results_do_not_depend_on_the_number_of_in_process_shards():
+    one, three = run(config(shards=1)), run(config(shards=3))
+    for name, column in history(one).items():
+        assert np.array_equal(column, history(three)[name]), (
+            f"shard invariance: Q history '{name}' differs between 1 and 3 shards")
+    for name in ("swimmer_id", "population", "release_time", "arrival_time"):
+        assert np.array_equal(getattr(one.arrivals, name), getattr(three.arrivals, name)), (
+            f"shard invariance: arrivals.{name} differ between 1 and 3 shards")
+
+
+def test_exactly_one_update_per_iteration_with_state_changes():
+    engine = run(config(), 200)
+    with_changes = [r.step for r in engine.records if len(r.state_changes)]
+    updates = history(engine)["step"]
+    assert list(updates) == with_changes, (
+        "arbitration: exactly one Bellman update in each iteration that has state changes, none otherwise")
+
+
+def test_all_rule_applies_every_state_change():
+    engine = run(config(update_rule="all"), 120)
+    expected = sum(len(r.state_changes) for r in engine.records)
+    assert len(history(engine)["step"]) == expected
+
+
+def test_actions_use_the_q_matrix_of_earlier_iterations():
+    """Q semantics shared with the node graph: actions at iteration n see the updates of iterations < n."""
+    engine = Engine(config())
+    shard, learner = engine.shards[0], engine.learner
+    seen, after_update = [], []
+    sense, process = shard.sense, learner.process
+
+    def spy_sense(samples, step, time, dt, q):
+        seen.append(q.copy())
+        return sense(samples, step, time, dt, q)
+
+    def spy_process(changes):
+        applied = process(changes)
+        after_update.append(learner.q.copy())
+        return applied
+
+    shard.sense, learner.process = spy_sense, spy_process
+    for _ in range(150):
+        engine.step()
+    assert np.array_equal(seen[0], np.zeros_like(seen[0]))
+    for n in range(1, len(seen)):
+        assert np.array_equal(seen[n], after_update[n - 1]), (
+            f"iteration {n}: actions must use Q after the update of iteration {n - 1}, before {n}'s")
+    assert any(not np.array_equal(a, b) for a, b in zip(seen[1:], seen[:-1])), "Q never changed"
+
+
+def test_invalid_run_sections_are_rejected_by_name():
+    with pytest.raises(ParameterError, match="unknown section"):
+        Engine({"flows": {}})
+    with pytest.raises(ParameterError, match="num_swimmers"):
+        Engine({"swimmers": {"num_swimmers": 0}})
+    with pytest.raises(ParameterError, match="epsilon"):
+        Engine({"learning": {"epsilon": 2.0}})
+
+
+def test_auto_flow_state_spins_up_once_and_is_reused(tmp_path):
+    run_params = {"flow_state": "auto", "spinup_time": 0.5, "spinup_average": 0.2,
+                  "cache_dir": str(tmp_path)}
+    section = {"n": 32, "nu": 0.01}
+    path = cached_flow_path(section, run_params)
+    assert not path.exists()
+    first = build_flow(section, run_params, split_seeds(1)["flow"])
+    assert path.exists(), "the spun-up flow must be cached"
+    stamp = path.stat().st_mtime_ns
+    second = build_flow(section, run_params, split_seeds(1)["flow"])
+    assert path.stat().st_mtime_ns == stamp, "a cached flow must be reused, not spun up again"
+    assert np.array_equal(first.state_hat, second.state_hat)
+    assert first.reference_statistics["averaging_time"] > 0
+    assert cached_flow_path({**section, "nu": 0.02}, run_params) != path, (
+        "different flow parameters must not share a cached flow")
