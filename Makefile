@@ -1,6 +1,6 @@
 # turbswim_ros: set-up, run, test and benchmark with two commands.
 #
-#   make run     set up if needed, then train a 2D run (config/quick2d.yaml)
+#   make run     set up if needed, then train a 2D run through the node graph (config/graph2d.yaml)
 #   make test    set up if needed, then run the default (not slow) tests
 #
 # `make setup` creates .venv/ with the pinned packages of
@@ -32,7 +32,7 @@ BUILD_INPUTS := package.xml CMakeLists.txt tools/build.sh \
 .PHONY: help setup run test test-slow test-all bench colcon-build clean distclean FORCE
 
 help:
-	@echo "make run        set up if needed, then: python -m turbswim_ros.cli.train --config config/quick2d.yaml"
+	@echo "make run        set up if needed, then: python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml"
 	@echo "make test       set up if needed, then run the default (not slow) tests"
 	@echo "make test-slow  run the slow tests only;  make test-all: all tests"
 	@echo "make bench      run every bench/*.py script in turn"
@@ -68,7 +68,7 @@ colcon-build: $(FIXED_STAMP)
 # -P: the interpreter does not put the working directory first on sys.path, so
 # `turbswim_ros` is the built one (with the generated turbswim_ros.msg).
 run: setup
-	$(ENV) python -P -m turbswim_ros.cli.train --config config/quick2d.yaml
+	$(ENV) python -P -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml
 
 test: setup
 	$(ENV) pytest -m "not slow" $(PYTEST_ARGS)

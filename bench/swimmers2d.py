@@ -14,6 +14,9 @@ engine, but is not timed (it is not swimmer work). Ends with
     python bench/swimmers2d.py [--dim 2] [--n 256] [--swimmers 10000] [--repeats 7] [--steps 30]
 
 ``--dim 3`` (default ``--n 128``) gives the 3D figures for information.
+The flow starts from the flow section's initial condition (no spin-up): the
+cost of a step does not depend on the flow's statistics, only the rates of
+state changes and arrivals do, and those are a small part of ``sense``.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-# A short 2D training through the ROS 2 node graph (make run; well under 10 minutes here).
+# A short 2D training through the ROS 2 node graph (make run; well under 10 minutes here):
+# the paper's flow table (256², ν = 0.002, α = 0.05, spun up once and cached in cache/),
+# 2,000 smart (master–slave) and 2,000 naive swimmers, Ṽ_s = 1, B̃ = 0.5, the paper's
+# learning parameters. The in-process engine runs the same file:
+#   python -m turbswim_ros.cli.train --config config/graph2d.yaml
 #
 #   python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml [--shards 2]
 #   ros2 launch turbswim_ros graph2d.launch.py num_shards:=2
@@ -14,12 +18,15 @@
     run:
       seed: 1
       duration: 100.0            # in τ_Ω = 1/ω_rms
+      flow_state: auto           # spun up once (spinup_time, then spinup_average), cached
+      spinup_time: 40.0
+      spinup_average: 20.0
       diagnostics_interval: 200
       output: runs
       name: graph2d
     flow:
       dimension: 2
-      n: 128
+      n: 256
       nu: 0.002
       alpha: 0.05
       cfl: 0.5

@@ -13,6 +13,7 @@ import ast
 import json
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -66,14 +67,26 @@ def test_source_has_no_rclpy_import(name, path):
     assert not found, f"{name} imports rclpy ({'; '.join(found)}): the core must run without ROS 2"
 
 
+IMPORT_CHECK = ("import importlib, json, sys; importlib.import_module(sys.argv[1]); "
+                "print(json.dumps(sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))))")
+
+
+def import_in_fresh_interpreter(name: str) -> subprocess.CompletedProcess:
+    """Import ``name`` from the source tree (cwd first on sys.path) in a new interpreter."""
+    return subprocess.run([sys.executable, "-c", IMPORT_CHECK, name], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=180, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def import_results() -> dict[str, subprocess.CompletedProcess]:
+    """All the imports at once, a few interpreters in parallel (each takes 1-2 s, mostly start-up)."""
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return dict(zip(IDS, pool.map(import_in_fresh_interpreter, IDS)))
+
+
 @pytest.mark.parametrize("name,path", MODULES, ids=IDS)
-def test_import_does_not_load_rclpy(name, path):
-    # From the source tree (cwd first on sys.path), in a fresh interpreter, so no
-    # other test's imports interfere.
-    code = ("import importlib, json, sys; importlib.import_module(sys.argv[1]); "
-            "print(json.dumps(sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))))")
-    result = subprocess.run([sys.executable, "-c", code, name], cwd=REPO_ROOT, capture_output=True,
-                            text=True, timeout=120, stdin=subprocess.DEVNULL)
+def test_import_does_not_load_rclpy(name, path, import_results):
+    result = import_results[name]
     assert result.returncode == 0, f"{name} does not import on its own:\n{result.stderr[-3000:]}"
     loaded = json.loads(result.stdout.strip().splitlines()[-1])
     assert not loaded, f"importing {name} loads {loaded}: the core must run without ROS 2"

@@ -60,3 +60,30 @@ def test_unit_handles_zero_vectors_without_warnings():
     assert np.all(u[1] == 0.0), "a zero vector has no direction: unit() leaves it zero"
     assert np.all(f[1] == [0.0, 1.0]), "a zero vector takes the fallback direction"
     assert np.all(f[0] == u[0]), "the fallback must not touch nonzero vectors"
+
+
+def test_kernels_give_the_numpy_formulas_bitwise_and_do_not_depend_on_the_batch():
+    """wrap = mod(x, L) (never L) and minimum image = d − L floor(d/L + 1/2) (fixed up), bit for bit."""
+    rng = np.random.default_rng(2)
+    x = np.concatenate([rng.uniform(-L, 2 * L, 20000), rng.uniform(-50, 50, 2000),
+                        [0.0, -0.0, L, -L, 2 * L, -1e-300, np.nextafter(L, 0), np.nextafter(-L, 0)]])
+    reference = np.mod(x, L)
+    reference = np.where(reference >= L, 0.0, reference)
+    assert np.array_equal(geometry.wrap(x, L).view(np.int64), reference.view(np.int64)), \
+        "wrap must be numpy's mod onto [0, L) bit for bit (positions of saved runs would move)"
+    d = np.concatenate([rng.uniform(-L, L, 20000), rng.uniform(-50, 50, 2000),
+                        [L / 2, -L / 2, np.nextafter(L / 2, 0), np.nextafter(-L / 2, -4), L, -L]])
+    image = d - L * np.floor(d / L + 0.5)
+    image = np.where(image >= L / 2, image - L, image)
+    image = np.where(image < -L / 2, image + L, image)
+    assert np.array_equal(geometry.minimum_image(d, L), image), \
+        "the minimum image must be d − L floor(d/L + 1/2), corrected into [−L/2, L/2), bit for bit"
+    for dim in (2, 3):
+        a, b = rng.uniform(0, L, (3001, dim)), rng.uniform(0, L, (3001, dim))
+        full = geometry.torus_distance(a, b, L)
+        units = geometry.unit(b - a)
+        for lo, hi in [(0, 1), (5, 77), (100, 3001)]:
+            assert np.array_equal(geometry.torus_distance(a[lo:hi], b[lo:hi], L), full[lo:hi]), \
+                "torus distances must not depend on the batch"
+            assert np.array_equal(geometry.unit(b[lo:hi] - a[lo:hi]), units[lo:hi]), \
+                "unit vectors must not depend on the batch"

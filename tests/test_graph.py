@@ -59,6 +59,7 @@ path, out = sys.argv[1], sys.argv[2]
 counts, schemas, encodings = {}, {}, {}
 q_rows = {k: [] for k in ("version", "swimmer", "state", "action", "reward")}
 last_q = (-1, None)
+first_q = (None, None)
 arrivals = []
 states = []
 with open(path, "rb") as handle:
@@ -76,8 +77,11 @@ with open(path, "rb") as handle:
             q_rows["state"] += list(decoded.updated_state)
             q_rows["action"] += list(decoded.updated_action)
             q_rows["reward"] += list(decoded.updated_reward)
+            values = np.array(decoded.values).reshape(decoded.num_states, -1)
             if decoded.version > last_q[0]:
-                last_q = (decoded.version, np.array(decoded.values).reshape(decoded.num_states, -1))
+                last_q = (decoded.version, values)
+            if first_q[0] is None or decoded.version < first_q[0]:
+                first_q = (decoded.version, values)
         elif topic == "/turbswim/arrivals":
             population = decoded.population
             population = list(population) if not isinstance(population, (bytes, bytearray)) else list(population)
@@ -104,6 +108,7 @@ np.savez(out, q_version=np.array(q_rows["version"], np.int64),
          q_swimmer=np.array(q_rows["swimmer"], np.uint64), q_state=np.array(q_rows["state"], np.int64),
          q_action=np.array(q_rows["action"], np.int64), q_reward=np.array(q_rows["reward"], np.float64),
          q_final=last_q[1], q_final_version=np.int64(last_q[0]),
+         q_first=first_q[1], q_first_version=np.int64(first_q[0]),
          arrival_step=np.array([a[0] for a in arrivals], np.int64),
          arrival_population=np.array([a[1] for a in arrivals], np.int64),
          arrival_swimmer=np.array([a[2] for a in arrivals], np.uint64),
@@ -129,7 +134,7 @@ def write_config(folder: Path, sections: dict | None = None, graph: dict | None 
 
 def launch_command(config: Path, output: Path, name: str, *extra: str) -> list[str]:
     return ["python", "-P", "-m", "turbswim_ros.cli.launch_graph", "--config", str(config),
-            "--output", str(output), "--name", name, *extra]
+            "--output", str(output), "--name", name, "--no-figures", *extra]
 
 
 def run_graph(run_built, tmp_path: Path, name: str, *extra: str, sections: dict | None = None,
@@ -211,7 +216,8 @@ def test_two_shard_graph_equals_engine_and_logs_every_topic(run_built, ros_built
     assert info["profile"] == "ros2", "the MCAP file must use the ROS 2 profile"
     logged_every = -(-STEPS // INTERVAL)                   # steps 0, 50, ..., 250
     expected = {
-        topics.STATE_CHANGES: 2 * STEPS, topics.FLOW_REFERENCE: 1, topics.PARAMETERS: 4,
+        # parameters: one message per node (4), and per section (6) plus reference_statistics (1)
+        topics.STATE_CHANGES: 2 * STEPS, topics.FLOW_REFERENCE: 1, topics.PARAMETERS: 4 + 6 + 1,
         topics.FLOW_DIAGNOSTICS: logged_every, topics.SWIMMER_STATES: 2 * logged_every,
         topics.SAMPLE_REQUESTS: 2 * logged_every, topics.flow_samples(0): logged_every,
         topics.flow_samples(1): logged_every, topics.VORTICITY_SNAPSHOT: -(-STEPS // 100),
@@ -233,8 +239,10 @@ def test_two_shard_graph_equals_engine_and_logs_every_topic(run_built, ros_built
         assert schemas[topic] == topics.type_of(topic), f"{topic}: schema {schemas[topic]}"
         assert info["encodings"][topic] == ["ros2msg", "cdr"], f"{topic}: encodings {info['encodings'][topic]}"
     summary = json.loads((folder / "summary.json").read_text())
-    assert summary["steps"] == STEPS and summary["arrivals_total"] == reference["arrivals"]["swimmer_id"].size, (
-        "the run folder's summary must count the run's steps and arrivals")
+    assert summary["complete"] and summary["counts"]["arrivals"] == reference["arrivals"]["swimmer_id"].size, (
+        "the run folder's summary (made from the MCAP log) must count the run's arrivals")
+    assert summary["tau_omega_source"] == "parameters of reference_statistics", (
+        f"the report must find τ_Ω in the logged reference statistics, not {summary['tau_omega_source']}")
     assert (folder / "params.yaml").is_file() and (folder / "ros_params.yaml").is_file()
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q at the end"
 
@@ -292,3 +300,36 @@ def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_pa
         "the interrupted run's log must hold the iterations done before SIGINT")
     assert got["q_swimmer"].size > 0, "the interrupted log must hold Q updates"
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q on SIGINT"
+
+
+def test_learner_resumes_from_a_checkpoint(run_built, ros_built, tmp_path):
+    from turbswim_ros.core.learner import Learner
+    from turbswim_ros.core.qlearning import StateChanges
+
+    learner = Learner(12, 4, {}, seed=3)                 # a checkpoint with a trained-looking Q
+    rng = np.random.default_rng(5)
+    for step in range(40):
+        ids = np.arange(5, dtype=np.uint64)
+        learner.process(StateChanges(step, swimmer_id=ids, previous_state=rng.integers(0, 12, 5),
+                                     action=rng.integers(0, 4, 5), next_state=rng.integers(0, 12, 5),
+                                     reward=rng.normal(size=5), terminal=np.zeros(5, bool)))
+    checkpoint = tmp_path / "checkpoint.npz"
+    learner.checkpoint(checkpoint)
+    steps = 30
+    config = write_config(tmp_path, graph={"max_steps": steps, "swimmer_states_interval": 0,
+                                           "log_samples_interval": 0}, name="resume.yaml")
+    document = yaml.safe_load(config.read_text())
+    document["/**"]["ros__parameters"]["resume"] = str(checkpoint)
+    config.write_text(yaml.safe_dump(document))
+    result = run_built(launch_command(config, tmp_path / "runs", "resumed", "--shards", "1"),
+                       timeout=GRAPH_TIMEOUT_S)
+    assert result.returncode == 0, f"the resumed graph failed:\n{result.stdout[-4000:]}"
+    got, _ = extract(run_built, tmp_path, tmp_path / "runs" / "resumed")
+    assert int(got["q_first_version"]) == learner.version and np.array_equal(got["q_first"], learner.q), (
+        "the resumed graph must start from the checkpoint's Q and version")
+    assert int(got["q_final_version"]) == learner.version + steps, (
+        "a resumed learner must continue the version count of its checkpoint")
+    restored = np.load(tmp_path / "runs" / "resumed" / "learner_checkpoint.npz")
+    assert int(restored["version"]) == learner.version + steps and restored["history_step"].size > \
+        learner.history.updates()["step"].size, "the new checkpoint must extend the resumed history"
+    assert not np.array_equal(restored["q"], learner.q), "Q must have kept learning after the resume"

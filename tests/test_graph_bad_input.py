@@ -12,6 +12,9 @@
 * An external controller that stops answering costs a timeout per step, a
   logged warning and the naive fallback ô = T̂, so the run still ends and its
   trajectories equal those of the internal naive controller.
+* A graph missing a shard does not hang: every node gives up after
+  ``graph.timeout_s`` saying what it waited for; and when one node fails,
+  ``launch_graph`` stops the others and names it with its exit status.
 """
 
 from __future__ import annotations
@@ -227,7 +230,8 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
     config = write_config(tmp_path, sections={"swimmers": {"controller": "external"}},
                           graph={"max_steps": CONTROL_STEPS, "control_timeout_s": CONTROL_TIMEOUT_S,
                                  "swimmer_states_interval": interval, "log_samples_interval": 0})
-    process = spawn_built(launch_command(config, tmp_path / "runs", "silent", "--shards", "1"))
+    process = spawn_built(launch_command(config, tmp_path / "runs", "silent", "--shards", "1",
+                                         "--external-controller", "none"))
     node = rclpy.create_node("silent_controller", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
@@ -275,3 +279,44 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
     for step in steps:
         assert np.array_equal(got[f"position_{step}"], want["states"][step][0]), (
             f"step {step}: with the naive fallback the positions must be those of controller naive")
+
+
+def test_a_graph_missing_a_shard_times_out_with_clear_errors(ros_built, spawn_built, tmp_path):
+    body = {key: dict(value) for key, value in BASE.items()}
+    body["num_shards"] = 2
+    body["graph"] = {"timeout_s": 12.0}          # longer than the start-up of the three processes
+    path = tmp_path / "missing_shard.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": body}}), encoding="utf-8")
+    lib = ros_built / "lib" / "turbswim_ros"
+    ros = ["--ros-args", "--params-file", str(path)]
+    nodes = {   # shard 1 never starts
+        "flow_solver": ([str(lib / "flow_solver"), *ros], "SampleRequest(step 0) from every shard (missing [1])"),
+        "swimmer_0": ([str(lib / "swimmer"), *ros, "-r", "__node:=swimmer_0", "-p", "shard_id:=0"],
+                      "waiting for FlowSamples(step 0) from the flow solver\n"),
+        "learner": ([str(lib / "learner"), *ros, "-p", f"output_dir:={tmp_path / 'out'}"],
+                    "StateChanges(step 0) from every shard (missing [0, 1])"),
+    }
+    started = {name: spawn_built(command) for name, (command, _) in nodes.items()}
+    for name, process in started.items():
+        try:
+            out, err = process.communicate(timeout=90)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            pytest.fail(f"{name} waited forever for a shard that never came", pytrace=False)
+        expected = nodes[name][1]
+        assert process.returncode == 1, f"{name}: exit {process.returncode}, expected 1 (timeout)\n{err}"
+        assert "timed out after 12 s (graph.timeout_s)" in err and expected in err, (
+            f"{name} must say how long it waited and for what ({expected}):\n{err}")
+    assert (tmp_path / "out" / "graph.mcap").is_file(), "the learner must leave its log when it gives up"
+
+
+def test_launch_graph_stops_every_node_when_one_fails(run_built, ros_built, tmp_path):
+    # forcing at |k| >= 3 on an 8² grid lies beyond the dealiasing cut-off n/3: only the flow
+    # solver, building the DNS, can tell; launch_graph's own checks pass
+    config = write_config(tmp_path, sections={"flow": {"n": 8}})
+    result = run_built(launch_command(config, tmp_path / "runs", "failing", "--shards", "2"), timeout=120)
+    assert result.returncode == 1, f"launch_graph must fail when a node fails:\n{result.stdout[-3000:]}"
+    assert "node 'flow_solver' failed with exit code 2; stopping the others" in result.stdout, (
+        "launch_graph must name the failed node and its exit status:\n" + result.stdout[-3000:])
+    assert "'flow.forcing_k_min'" in result.stdout and "dealiasing cut-off" in result.stdout, (
+        "the flow solver's own message must name the parameter:\n" + result.stdout[-3000:])

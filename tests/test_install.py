@@ -21,6 +21,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = sorted(p for p in (REPO_ROOT / "scripts").iterdir() if p.is_file() and not p.name.startswith("."))
+HELP_TIMEOUT_S = 30  # generous: flow_probe --help takes ~0.5 s, the cli tools a few seconds under load
 SCRIPT_RE = re.compile(r"^from turbswim_ros\.(nodes|cli)\.(\w+) import main$", re.MULTILINE)
 
 
@@ -68,7 +69,11 @@ def test_executable_is_installed_and_starts_with_help(ros_built, run_built, scri
     exe = ros_built / "lib" / "turbswim_ros" / script.name
     assert exe.is_file(), f"{script.name} is not installed where 'ros2 run turbswim_ros {script.name}' looks ({exe})"
     assert os.access(exe, os.X_OK), f"{exe} is not executable"
-    result = run_built([exe, "--help"], timeout=120)
+    try:
+        result = run_built([exe, "--help"], timeout=HELP_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"'{script.name} --help' did not exit within {HELP_TIMEOUT_S} s: it must print its "
+                    "usage and exit before starting any node or computation", pytrace=False)
     assert result.returncode == 0, \
         f"'{script.name} --help' exited {result.returncode}:\n{result.stdout}\n{result.stderr}"
     assert re.search(r"^usage:", result.stdout, re.IGNORECASE | re.MULTILINE), \

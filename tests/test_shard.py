@@ -153,3 +153,44 @@ def test_arrivals_are_labelled_by_population():
         seen.update(result.arrivals.population.tolist())
         shard.advance(dt)
     assert seen == {MASTER, NAIVE}, f"arrivals must come from masters (0) and naive (2), got {seen}"
+
+
+def test_sensing_does_not_depend_on_the_shard_layout():
+    """Observations and control directions of each swimmer are bitwise those of a single shard."""
+    q = np.random.default_rng(7).normal(size=(12, 4))
+    one, four = make_shard(num_swimmers=41), [make_shard(k, 4, num_swimmers=41) for k in range(4)]
+    dt = 0.02
+    for step in range(120):
+        whole = one.sense(cellular_samples(one.sample_positions()), step, step * dt, dt, q).observation
+        parts = [s.sense(cellular_samples(s.sample_positions()), step, step * dt, dt, q).observation
+                 for s in four]
+        for name in ("position", "direction", "target_direction", "velocity", "vorticity", "state"):
+            assert np.array_equal(getattr(whole, name), np.concatenate([getattr(o, name) for o in parts])), \
+                f"observation field {name} depends on the shard layout at step {step}"
+        for k in range(3):
+            assert np.array_equal(one.populations[k].control,
+                                  np.concatenate([s.populations[k].control for s in four])), \
+                f"control directions of population {k} depend on the shard layout"
+        one.advance(dt)
+        for s in four:
+            s.advance(dt)
+
+
+def test_restarted_slave_is_advanced_with_the_flow_at_its_new_position():
+    """A slave re-initialised to its master at a state change sits at X, so it feels u(X), ω(X):
+    when the master then acts naively too, master and slave advance identically."""
+    q = np.zeros((12, 4))
+    q[::2, 2] = 1.0  # even states: greedy T̂⊥ (master and slave diverge); odd states: naive
+    shard = make_shard(epsilon=0.0, num_swimmers=60)
+    dt, checked = 0.02, 0
+    for step in range(300):
+        result = shard.sense(cellular_samples(shard.sample_positions()), step, step * dt, dt, q)
+        c = result.state_changes
+        rows = np.flatnonzero(np.isin(shard.master.ids, c.swimmer_id[~c.terminal]))
+        naive_now = rows[shard.action[rows] == 0]
+        shard.advance(dt)
+        assert np.array_equal(shard.slave.position[naive_now], shard.master.position[naive_now]), (
+            "a slave restarted from its master must be advanced with the samples at the master's "
+            "position: with both acting naively their positions must stay equal")
+        checked += len(naive_now)
+    assert checked > 20, "expected state changes into naive states"

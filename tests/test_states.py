@@ -203,3 +203,20 @@ def test_factory_defaults_and_validation():
         state_space(2, omega1_ratio=1.0)
     with pytest.raises(ValueError):
         state_space(3, omega0_ratio=2.0, omega1_ratio=1.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_classify_and_control_do_not_depend_on_the_batch(dim):
+    rng = np.random.default_rng(9)
+    space = state_space(dim)
+    count = 2001
+    w = rng.normal(0, 1.5, (count, space.n_omega))
+    p = geometry.unit(rng.normal(size=(count, dim)))
+    t = geometry.unit(rng.normal(size=(count, dim)))
+    a = rng.integers(0, space.num_actions, count)
+    states, control = space.classify(w, p, t, 1.2), space.control_direction(a, t, w)
+    for lo, hi in [(0, 1), (3, 40), (40, count)]:
+        assert np.array_equal(space.classify(w[lo:hi], p[lo:hi], t[lo:hi], 1.2), states[lo:hi]), \
+            f"{dim}D states must not depend on the batch"
+        assert np.array_equal(space.control_direction(a[lo:hi], t[lo:hi], w[lo:hi]), control[lo:hi]), \
+            f"{dim}D control directions must not depend on the batch"

@@ -276,3 +276,78 @@ def test_orientation_step_does_not_depend_on_the_batch(dim):
         assert np.array_equal(part, full[a:z]), f"orientation of rows {a}:{z} depends on the batch"
     assert np.array_equal(swimmers.advance_orientation(p, o, w, 0.02, 0.3)[b == 0.3], full[b == 0.3]), \
         "a scalar B must give the same numbers as the same B per swimmer"
+
+
+# -- fused population step (the shard's scheme) -------------------------------------------------
+def _population(rng, count, dim):
+    n_omega = 1 if dim == 2 else 3
+    return dict(position=rng.uniform(0, L, (count, dim)), direction=_random_units(rng, count, dim),
+                previous_velocity=rng.normal(size=(count, dim)), has_history=rng.random(count) < 0.7,
+                frozen=rng.random(count) < 0.1, velocity=rng.normal(size=(count, dim)),
+                vorticity=rng.normal(0, 2.0, (count, n_omega)),
+                control_direction=_random_units(rng, count, dim))
+
+
+def _advance_copy(pop, rows, dt, previous_dt, swim_speed, b):
+    state = {k: np.ascontiguousarray(v[rows]).copy() for k, v in pop.items()}
+    swimmers.advance_population(state["position"], state["direction"], state["previous_velocity"],
+                                state["has_history"], state["frozen"], state["velocity"],
+                                state["vorticity"], state["control_direction"], dt, previous_dt,
+                                swim_speed, b, L)
+    return state
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_population_step_does_not_depend_on_the_batch(dim):
+    rng = np.random.default_rng(10)
+    count = 1001
+    pop = _population(rng, count, dim)
+    full = _advance_copy(pop, slice(None), 0.02, 0.017, 1.3, 0.4)
+    for a, z in [(0, 1), (3, 10), (17, 600), (600, count)]:
+        part = _advance_copy(pop, slice(a, z), 0.02, 0.017, 1.3, 0.4)
+        for name in ("position", "direction", "previous_velocity", "has_history", "frozen"):
+            assert np.array_equal(part[name], full[name][a:z]), (
+                f"{name} of rows {a}:{z} after the population step depends on the batch")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_population_step_is_the_shard_scheme(dim):
+    """Midpoint swimming with p̂(t+dt/2) from a Strang half step, AB2 (Euler without history) on u."""
+    rng = np.random.default_rng(11)
+    count, dt, previous_dt, vs, b = 500, 0.02, 0.015, 0.8, 0.3
+    pop = _population(rng, count, dim)
+    got = _advance_copy(pop, slice(None), dt, previous_dt, vs, b)
+    half = swimmers.advance_orientation(pop["direction"], pop["control_direction"], pop["vorticity"],
+                                        0.5 * dt, b)
+    end = swimmers.advance_orientation(half, pop["control_direction"], pop["vorticity"], 0.5 * dt, b)
+    advected = swimmers.advance_positions(pop["position"], pop["velocity"], pop["previous_velocity"],
+                                          pop["has_history"], dt, previous_dt, L)
+    position = geometry.wrap(advected + vs * dt * half, L)
+    moving = ~pop["frozen"]
+    np.testing.assert_allclose(got["direction"][moving], end[moving], rtol=0, atol=1e-14,
+                               err_msg="p̂(t+dt) must be two Strang half steps of eq. (4)")
+    np.testing.assert_allclose(geometry.minimum_image(got["position"] - position, L)[moving], 0.0,
+                               atol=1e-13, err_msg="X(t+dt) = AB2 on u + V_s dt p̂(t+dt/2), wrapped")
+    assert np.array_equal(got["position"][~moving], pop["position"][~moving]) and \
+        np.array_equal(got["direction"][~moving], pop["direction"][~moving]), \
+        "a swimmer released at this iteration (frozen) must not move"
+    assert not got["frozen"].any(), "the frozen flags are cleared by the step"
+    assert np.array_equal(got["previous_velocity"][moving], pop["velocity"][moving]) and \
+        got["has_history"][moving].all(), "the sampled u becomes the history of the next AB2 step"
+    zero_b = _advance_copy(pop, slice(None), dt, previous_dt, vs, 0.0)
+    assert np.array_equal(zero_b["direction"][moving], pop["control_direction"][moving]), \
+        "B = 0 swims exactly along ô"
+
+
+def test_half_angle_orientation_is_the_composition_of_the_exact_flows_2d():
+    """In 2D the Strang step is evaluated in half-angle coordinates: it must equal A(dt/2) R(dt) A(dt/2)."""
+    rng = np.random.default_rng(12)
+    count, dt = 2000, 0.05
+    p, o = _random_units(rng, count, 2), _random_units(rng, count, 2)
+    p[:20] = -o[:20]  # antiparallel: the far-side branch of the half-angle coordinates
+    w = rng.normal(0, 5.0, (count, 1))
+    b = rng.choice([1e-3, 0.1, 0.5, 3.0, np.inf], count)
+    composed = swimmers.align(swimmers.rotate(swimmers.align(p, o, 0.5 * dt, b), w, dt), o, 0.5 * dt, b)
+    got = swimmers.advance_orientation(p, o, w, dt, b)
+    np.testing.assert_allclose(got, composed, rtol=0, atol=2e-15,
+                               err_msg="the half-angle form must be the same Strang step A R A")

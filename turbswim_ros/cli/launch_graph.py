@@ -1,7 +1,7 @@
 """``launch_graph``: start the whole node graph from one YAML file, as separate processes.
 
     python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml [--shards N]
-        [--controller external] [--steps N] [--set section.key=value ...]
+        [--controller external [--external-controller none]] [--steps N] [--set section.key=value ...]
 
 The YAML file is a ROS parameter file (``/**: ros__parameters: {run: ..., flow:
 ..., swimmers: ..., states: ..., learning: ..., graph: ...}``) or a plain engine
@@ -12,7 +12,8 @@ and allowed range); then the run folder ``<run.output>/<run.name>`` receives
 nodes read), and the nodes start: ``flow_solver``, ``swimmer`` × N
 (``-r __node:=swimmer_k -p shard_id:=k``), ``learner`` (which writes
 ``graph.mcap``, ``arrivals.csv``, ``q_history.npz`` and ``summary.md/json``
-there) and, with ``--controller external``, ``naive_controller``. Each node's
+there) and, with ``--controller external``, ``naive_controller``. At the end the
+report module adds the figures made from the MCAP log (``--no-figures``: not). Each node's
 output is prefixed with its name; the learner's progress lines show the
 simulated time, the arrivals and the current mean T of smart and naive
 swimmers.
@@ -102,7 +103,7 @@ def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any],
     if steps is not None:
         sections.setdefault("graph", {})["max_steps"] = int(steps)
     flow_state = (sections.get("run") or {}).get("flow_state")
-    if flow_state:
+    if flow_state and flow_state != "auto":
         for key, value in _saved_flow_shape(flow_state).items():
             sections.setdefault("flow", {}).setdefault(key, value)
     resolved = resolve_sections(sections)
@@ -121,6 +122,21 @@ def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any],
     return GraphPlan(resolved, ros_parameters, num_shards)
 
 
+def ensure_flow_state(flow_section: dict[str, Any], run: dict[str, Any]) -> None:
+    """With ``run.flow_state: auto``, spin the flow up here, before any node starts.
+
+    A spin-up takes far longer than the nodes wait for each other; done once by
+    the launcher, the flow_solver then finds the cached flow at once.
+    """
+    from ..core.engine import cached_flow_path, spin_up
+
+    if run["flow_state"] != "auto":
+        return
+    path = cached_flow_path(flow_section, run)
+    if not path.exists():
+        spin_up(flow_section, run, path, lambda text: print(f"launch_graph: {text}", flush=True))
+
+
 def executable(name: str) -> list[str]:
     """The command of one installed node: ``<prefix>/lib/turbswim_ros/<name>`` (ros2 run's lookup)."""
     try:
@@ -134,20 +150,23 @@ def executable(name: str) -> list[str]:
     return [sys.executable, "-m", f"{PACKAGE}.nodes.{name}"]
 
 
-def node_commands(plan: GraphPlan, params_file: Path, folder: Path) -> dict[str, list[str]]:
-    """``{node name: argv}`` for every process of the graph."""
+def node_commands(plan: GraphPlan, params_file: Path, folder: Path,
+                  external_controller: str = "naive_controller") -> dict[str, list[str]]:
+    """``{node name: argv}`` for every process of the graph (``external_controller``: the node that
+    answers ``controller: external`` shards, or ``none`` when the user runs their own)."""
     ros = ["--ros-args", "--params-file", str(params_file)]
     commands = {"flow_solver": executable("flow_solver") + ros}
     for k in range(plan.num_shards):
         commands[f"swimmer_{k}"] = executable("swimmer") + ros + ["-r", f"__node:=swimmer_{k}",
                                                                   "-p", f"shard_id:={k}"]
     commands["learner"] = executable("learner") + ros + ["-p", f"output_dir:={folder}"]
-    if plan.sections["swimmers"]["controller"] == "external":
-        commands["naive_controller"] = executable("naive_controller") + ros
+    if plan.sections["swimmers"]["controller"] == "external" and external_controller != "none":
+        commands[external_controller] = executable(external_controller) + ros
     return commands
 
 
-def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | None = None) -> Path:
+def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | None = None,
+                       external_controller: str = "naive_controller") -> Path:
     """Create the run folder and write ``params.yaml`` and ``ros_params.yaml``; fill ``plan.commands``."""
     run = plan.sections["run"]
     folder = run_folder.make_run_folder(output or run["output"], name or run["name"])
@@ -155,7 +174,7 @@ def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | N
     params_file = folder / "ros_params.yaml"
     params_file.write_text(yaml.safe_dump(plan.ros_parameters, sort_keys=False), encoding="utf-8")
     plan.folder = folder.resolve()
-    plan.commands = node_commands(plan, params_file.resolve(), plan.folder)
+    plan.commands = node_commands(plan, params_file.resolve(), plan.folder, external_controller)
     return folder
 
 
@@ -247,11 +266,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(default: num_shards of the file, else run.num_shards)")
     parser.add_argument("--controller", default=None, help="swimmers.controller: "
                         + ", ".join(CONTROLLERS) + " (external adds the naive_controller node)")
+    parser.add_argument("--external-controller", default="naive_controller",
+                        choices=("naive_controller", "none"),
+                        help="the node started for controller external (none: you run your own)")
     parser.add_argument("--steps", type=int, default=None, help="graph.max_steps")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                         help="override one parameter (repeatable)")
     parser.add_argument("--output", default=None, help="parent folder of the run folder (run.output)")
     parser.add_argument("--name", default=None, help="run folder name (run.name)")
+    parser.add_argument("--no-figures", action="store_true", help="keep the learner's text summary; "
+                        "make no figures from the MCAP log at the end")
     parser.add_argument("--dry-run", action="store_true", help="write the run folder and print the "
                         "node commands without starting them")
     args = parser.parse_args(argv)
@@ -262,12 +286,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, FileNotFoundError, yaml.YAMLError) as exc:
         print(f"launch_graph: invalid parameter: {exc}", file=sys.stderr)
         return 2
-    folder = prepare_run_folder(plan, args.output, args.name)
+    folder = prepare_run_folder(plan, args.output, args.name, args.external_controller)
     print(f"launch_graph: run folder {folder}", flush=True)
     if args.dry_run:
         for name, command in plan.commands.items():
             print(f"{name}: {' '.join(command)}")
         return 0
+    ensure_flow_state(sections.get("flow") or {}, plan.sections["run"])
     graph = GraphProcesses(plan.commands)
 
     def forward(signum: int, frame: Any) -> None:
@@ -282,6 +307,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     summary = folder / "summary.md"
+    if status == 0 and not args.no_figures and (folder / "graph.mcap").is_file():
+        from .train import write_report
+
+        try:                                      # the report module, from the MCAP log alone
+            write_report(folder / "graph.mcap", folder, figures=True)
+        except Exception as exc:
+            print(f"launch_graph: no figures: {type(exc).__name__}: {exc}", flush=True)
     if status == 0 and summary.is_file():
         print(summary.read_text(encoding="utf-8"), flush=True)
     print(f"launch_graph: {'done' if status == 0 else 'stopped'}; run folder {folder}", flush=True)

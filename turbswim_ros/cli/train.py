@@ -1,6 +1,6 @@
 """``train``: run the in-process engine from a YAML run file and write a run folder.
 
-    python -m turbswim_ros.cli.train --config config/quick2d.yaml [--set swimmers.num_swimmers=500]
+    python -m turbswim_ros.cli.train --config config/graph2d.yaml [--set swimmers.num_swimmers=500]
 
 The run folder (``<run.output>/<run.name>``) receives the MCAP log
 ``run.mcap`` (the same topics as the node graph's learner log),

@@ -33,6 +33,7 @@ from .flow import Flow
 from .learner import PARAMETERS as LEARNING_PARAMETERS, Learner
 from .params import Parameter, ParameterError, resolve
 from .qlearning import StateChanges
+from .run_file import ENGINE_SECTIONS, load_run_file
 from .shard import Arrivals, SwimmerShard
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
@@ -56,7 +57,7 @@ RUN_PARAMETERS = (
     Parameter("name", "run", "name of the run folder", kind="str"),
 )
 
-SECTIONS = ("run", "flow", "swimmers", "states", "learning")
+SECTIONS = ENGINE_SECTIONS
 
 
 def split_seeds(seed: int) -> dict[str, Any]:
@@ -247,11 +248,6 @@ def _concatenate_arrivals(batches: list[Arrivals]) -> Arrivals:
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a YAML run file."""
-    import yaml
-
-    with open(path, encoding="utf-8") as handle:
-        data = yaml.safe_load(handle) or {}
-    if not isinstance(data, dict):
-        raise ParameterError(f"{path}: a run file must be a mapping of sections {', '.join(SECTIONS)}")
-    return data
+    """The engine's sections of a run file (bare or ROS-wrapped; the graph's own settings dropped)."""
+    sections, _node_values = load_run_file(path)
+    return {name: values for name, values in sections.items() if name in SECTIONS}

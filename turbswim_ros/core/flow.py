@@ -150,7 +150,6 @@ class Flow:
         self.scheme_name = name
         self.scheme = SCHEMES[name](self.equation)
         self.state_hat = np.zeros(self.equation.state_shape, dtype=complex)
-        self._tendency0 = np.zeros(self.equation.state_shape, dtype=complex)
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
@@ -243,7 +242,7 @@ class Flow:
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"time step must be positive and finite, got {dt}")
         self.sampling_fields()  # the start-of-step fields: same code path whether sampled or not
-        tendency0 = self.equation.nonlinear_from_fields(self.state_hat, self._tendency0)
+        tendency0 = self.equation.nonlinear_from_fields(self.state_hat, self.scheme.first_tendency)
         self.scheme.step(self.state_hat, self.time, dt, tendency0=tendency0)
         if self.forcing is not None:
             self.forcing.advance(dt, self.rng)

@@ -31,13 +31,20 @@ __all__ = ["Velocity3D"]
 
 
 @numba.njit(cache=True)
-def _spectral_fields(u_hat, kx, ky, kz, scale, out):
-    """out ← scale · [u_x, u_y, u_z, ω_x, ω_y, ω_z] in spectral space, ω̂ = i k × û."""
+def _spectral_fields(u_hat, kx, ky, kz, keep_x, keep_y, scale, out):
+    """out ← scale · [u_x, u_y, u_z, ω_x, ω_y, ω_z] in spectral space, ω̂ = i k × û.
+
+    Rows outside the 2/3 rule (where û is zero) are only zero-filled."""
     n0, n1, n2 = u_hat.shape[1], u_hat.shape[2], u_hat.shape[3]
     for i in range(n0):
         a = kx[i]
         for j in range(n1):
             b = ky[j]
+            if not (keep_x[i] and keep_y[j]):
+                for f in range(6):
+                    for l in range(n2):
+                        out[f, i, j, l] = 0.0
+                continue
             for l in range(n2):
                 c = kz[l]
                 ux = u_hat[0, i, j, l] * scale
@@ -133,7 +140,7 @@ class Velocity3D:
     def physical_fields(self, state_hat: np.ndarray) -> np.ndarray:
         """Physical ``[u_x, u_y, u_z, ω_x, ω_y, ω_z]`` (internal buffer, valid until the next evaluation)."""
         fft = self._fields_fft
-        _spectral_fields(state_hat, *self._k, self._scale, fft.spectral)
+        _spectral_fields(state_hat, *self._k, self._keep[0], self._keep[1], self._scale, fft.spectral)
         fft.backward()
         return fft.physical
 

@@ -10,7 +10,7 @@ swimmer to its target) is its direction. A component exactly ``L/2`` apart is
 mapped to ``−L/2`` (half-open interval), so the choice is deterministic.
 
 Implementation. The scalar rules live in small numba functions
-(:func:`wrap_one`, :func:`minimum_image_one`, :func:`separation_row`) that
+(:func:`wrap_one`, :func:`minimum_image_one`, :func:`separation_one`) that
 the swimmer kernels (:mod:`.swimmers`, :mod:`.shard`) inline into their own
 loops; the public array functions below are thin loops over the same
 functions, so a position wrapped inside a fused kernel is bitwise the
@@ -27,7 +27,20 @@ import numba
 import numpy as np
 
 __all__ = ["wrap", "minimum_image", "torus_separation", "torus_distance", "unit",
-           "wrap_one", "minimum_image_one", "separation_row"]
+           "wrap_one", "minimum_image_one", "separation_one", "dimension_tag"]
+
+
+def dimension_tag(dim: int) -> tuple[int, ...]:
+    """``(0,) * dim``: the argument by which the swimmer kernels are compiled once per dimension.
+
+    A tuple's length is part of its numba type, so a kernel that branches on
+    ``len(dims) == 2`` gets one compiled version for 2D and one for 3D, each
+    without the other's code (a runtime test on ``shape[1]`` keeps both in
+    one loop, and the unused branch measurably slows the 2D loop down).
+    """
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim}")
+    return (0,) * dim
 
 
 @numba.njit(cache=True, inline="always")
@@ -46,10 +59,17 @@ def wrap_one(x: float, length: float) -> float:
 
 @numba.njit(cache=True, inline="always")
 def minimum_image_one(d: float, length: float) -> float:
-    """The periodic image of one separation component in ``[−L/2, L/2)``."""
+    """The periodic image of one separation component in ``[−L/2, L/2)``.
+
+    ``d − L·floor(d/L + 1/2)``, corrected where round-off lands a hair outside
+    the half-open interval. For ``|d| < L`` (any two points of the box) that
+    is ``d``, ``d − L`` or ``d + L`` exactly as written, so this common case
+    is decided by comparisons alone (same numbers, no division).
+    """
     half = 0.5 * length
+    if -length < d < length:
+        return d - length if d >= half else (d + length if d < -half else d)
     image = d - length * np.floor(d / length + 0.5)
-    # Round-off in the line above can land a hair outside the half-open interval.
     if image >= half:
         image -= length
     if image < -half:
@@ -58,14 +78,20 @@ def minimum_image_one(d: float, length: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
-def separation_row(a: np.ndarray, b: np.ndarray, i: int, length: float, out: np.ndarray) -> float:
-    """Minimum-image vector from ``a[i]`` to ``b[i]`` written to ``out[:dim]``; returns its norm."""
-    norm2 = 0.0
-    for k in range(a.shape[1]):
-        d = minimum_image_one(b[i, k] - a[i, k], length)
-        out[k] = d
-        norm2 += d * d
-    return math.sqrt(norm2)
+def separation_one(a: np.ndarray, b: np.ndarray, i: int, length: float) -> tuple[float, float, float, float]:
+    """Minimum-image vector from ``a[i]`` to ``b[i]`` and its norm: ``(d₀, d₁, d₂, |d|)``.
+
+    Rows of 2 or 3 components (``d₂ = 0`` in 2D); the result is returned as
+    scalars so the kernels that inline it keep everything in registers.
+    """
+    d0 = minimum_image_one(b[i, 0] - a[i, 0], length)
+    d1 = minimum_image_one(b[i, 1] - a[i, 1], length)
+    norm2 = d0 * d0 + d1 * d1
+    d2 = 0.0
+    if a.shape[1] == 3:
+        d2 = minimum_image_one(b[i, 2] - a[i, 2], length)
+        norm2 += d2 * d2
+    return d0, d1, d2, math.sqrt(norm2)
 
 
 @numba.njit(cache=True)
@@ -83,8 +109,13 @@ def _minimum_image_kernel(d: np.ndarray, length: float, out: np.ndarray) -> None
 @numba.njit(cache=True)
 def _separation_kernel(a: np.ndarray, b: np.ndarray, length: float, separation: np.ndarray,
                        distance: np.ndarray) -> None:
+    dim = a.shape[1]
     for i in range(a.shape[0]):
-        distance[i] = separation_row(a, b, i, length, separation[i])
+        d0, d1, d2, distance[i] = separation_one(a, b, i, length)
+        separation[i, 0] = d0
+        separation[i, 1] = d1
+        if dim == 3:
+            separation[i, 2] = d2
 
 
 @numba.njit(cache=True)
@@ -94,11 +125,12 @@ def _unit_kernel(v: np.ndarray, fallback: np.ndarray, use_fallback: bool, out: n
         for k in range(v.shape[1]):
             norm2 += v[i, k] * v[i, k]
         norm = math.sqrt(norm2)
+        inverse = 1.0 / norm if norm > 0.0 else 1.0
         for k in range(v.shape[1]):
-            if norm > 0.0:
-                out[i, k] = v[i, k] / norm
+            if norm > 0.0 or not use_fallback:
+                out[i, k] = v[i, k] * inverse
             else:
-                out[i, k] = fallback[i, k] if use_fallback else v[i, k] / 1.0
+                out[i, k] = fallback[i, k]
 
 
 def _flat(x: np.ndarray) -> np.ndarray:
@@ -129,6 +161,8 @@ def _rows(x: np.ndarray) -> np.ndarray:
 def _separation(a: np.ndarray, b: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, tuple]:
     a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
     shape = a.shape
+    if not shape or shape[-1] not in (2, 3):
+        raise ValueError(f"points must have 2 or 3 components (last axis), got shape {shape}")
     ra, rb = _rows(a), _rows(b)
     separation = np.empty(ra.shape)
     distance = np.empty(ra.shape[0])
@@ -153,7 +187,8 @@ def unit(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
 
     A zero row has no direction: it becomes ``fallback`` (a vector broadcast
     to the rows, or rows of the same shape) or, without one, stays zero.
-    Nothing is divided by zero and no warning is raised.
+    Nothing is divided by zero and no warning is raised. The row is multiplied
+    by ``1/|v|`` (one division per row), as the sensing kernel forms T̂.
     """
     v = np.asarray(v, dtype=np.float64)
     rows = _rows(v)

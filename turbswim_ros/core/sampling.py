@@ -57,26 +57,18 @@ def _cell(x: float, scale: float, n: int) -> tuple[int, float]:
 
 
 @numba.njit(cache=True, inline="always")
-def _bilinear_one(fields: np.ndarray, x: float, y: float, scale: float,
-                  out: np.ndarray, p: int) -> None:
-    nf, n = fields.shape[0], fields.shape[1]
+def _bilinear_weights(x: float, y: float, scale: float, n: int) -> tuple:
+    """Corner indices ``(i0, i1, j0, j1)`` and weights ``(w00, w01, w10, w11)`` of one point (2D)."""
     i0, fx = _cell(x, scale, n)
     j0, fy = _cell(y, scale, n)
     i1 = i0 + 1 if i0 + 1 < n else 0
     j1 = j0 + 1 if j0 + 1 < n else 0
-    w00 = (1.0 - fx) * (1.0 - fy)
-    w01 = (1.0 - fx) * fy
-    w10 = fx * (1.0 - fy)
-    w11 = fx * fy
-    for f in range(nf):
-        out[p, f] = (w00 * fields[f, i0, j0] + w01 * fields[f, i0, j1]
-                     + w10 * fields[f, i1, j0] + w11 * fields[f, i1, j1])
+    return (i0, i1, j0, j1, (1.0 - fx) * (1.0 - fy), (1.0 - fx) * fy, fx * (1.0 - fy), fx * fy)
 
 
 @numba.njit(cache=True, inline="always")
-def _trilinear_one(fields: np.ndarray, x: float, y: float, z: float, scale: float,
-                   out: np.ndarray, p: int) -> None:
-    nf, n = fields.shape[0], fields.shape[1]
+def _trilinear_weights(x: float, y: float, z: float, scale: float, n: int) -> tuple:
+    """Corner indices ``(i0, i1, j0, j1, k0, k1)`` and the eight weights ``w_abc`` of one point (3D)."""
     i0, fx = _cell(x, scale, n)
     j0, fy = _cell(y, scale, n)
     k0, fz = _cell(z, scale, n)
@@ -84,19 +76,8 @@ def _trilinear_one(fields: np.ndarray, x: float, y: float, z: float, scale: floa
     j1 = j0 + 1 if j0 + 1 < n else 0
     k1 = k0 + 1 if k0 + 1 < n else 0
     gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
-    w000 = gx * gy * gz
-    w001 = gx * gy * fz
-    w010 = gx * fy * gz
-    w011 = gx * fy * fz
-    w100 = fx * gy * gz
-    w101 = fx * gy * fz
-    w110 = fx * fy * gz
-    w111 = fx * fy * fz
-    for f in range(nf):
-        out[p, f] = (w000 * fields[f, i0, j0, k0] + w001 * fields[f, i0, j0, k1]
-                     + w010 * fields[f, i0, j1, k0] + w011 * fields[f, i0, j1, k1]
-                     + w100 * fields[f, i1, j0, k0] + w101 * fields[f, i1, j0, k1]
-                     + w110 * fields[f, i1, j1, k0] + w111 * fields[f, i1, j1, k1])
+    return (i0, i1, j0, j1, k0, k1, gx * gy * gz, gx * gy * fz, gx * fy * gz, gx * fy * fz,
+            fx * gy * gz, fx * gy * fz, fx * fy * gz, fx * fy * fz)
 
 
 @numba.njit(cache=True)
@@ -118,32 +99,75 @@ def _slab_order(positions: np.ndarray, scale: float, n: int) -> np.ndarray:
     return order
 
 
-# The loops over swimmers, serial and threaded. Each calls the same one-point
-# kernel, so both give bitwise the same numbers.
+# The loops over swimmers, serial and threaded: the same weights and the same
+# sum per field, so both give bitwise the same numbers. The sum over the
+# fields is written out in each loop (a helper holding that loop, inlined into
+# the loop over swimmers, ran about twice slower). Each returns the index of
+# the first non-finite position (which has no cell) before reading any field
+# with it, or -1.
 @numba.njit(cache=True)
 def _bilinear_serial(fields, positions, scale, out):
+    nf, n = fields.shape[0], fields.shape[1]
     for p in range(positions.shape[0]):
-        _bilinear_one(fields, positions[p, 0], positions[p, 1], scale, out, p)
+        x, y = positions[p, 0], positions[p, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            return p
+        i0, i1, j0, j1, w00, w01, w10, w11 = _bilinear_weights(x, y, scale, n)
+        for f in range(nf):
+            out[p, f] = (w00 * fields[f, i0, j0] + w01 * fields[f, i0, j1]
+                         + w10 * fields[f, i1, j0] + w11 * fields[f, i1, j1])
+    return -1
 
 
 @numba.njit(cache=True, parallel=True)
 def _bilinear_parallel(fields, positions, scale, out):
+    nf, n = fields.shape[0], fields.shape[1]
+    bad = positions.shape[0]
     for p in numba.prange(positions.shape[0]):
-        _bilinear_one(fields, positions[p, 0], positions[p, 1], scale, out, p)
+        x, y = positions[p, 0], positions[p, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            bad = min(bad, p)
+            continue
+        i0, i1, j0, j1, w00, w01, w10, w11 = _bilinear_weights(x, y, scale, n)
+        for f in range(nf):
+            out[p, f] = (w00 * fields[f, i0, j0] + w01 * fields[f, i0, j1]
+                         + w10 * fields[f, i1, j0] + w11 * fields[f, i1, j1])
+    return bad if bad < positions.shape[0] else -1
+
+
+@numba.njit(cache=True, inline="always")
+def _trilinear_point(fields, positions, p, scale, n, out):
+    i0, i1, j0, j1, k0, k1, w000, w001, w010, w011, w100, w101, w110, w111 = _trilinear_weights(
+        positions[p, 0], positions[p, 1], positions[p, 2], scale, n)
+    for f in range(fields.shape[0]):
+        out[p, f] = (w000 * fields[f, i0, j0, k0] + w001 * fields[f, i0, j0, k1]
+                     + w010 * fields[f, i0, j1, k0] + w011 * fields[f, i0, j1, k1]
+                     + w100 * fields[f, i1, j0, k0] + w101 * fields[f, i1, j0, k1]
+                     + w110 * fields[f, i1, j1, k0] + w111 * fields[f, i1, j1, k1])
+
+
+@numba.njit(cache=True)
+def _finite_rows(positions):
+    """Index of the first row with a non-finite coordinate, or -1."""
+    for p in range(positions.shape[0]):
+        for k in range(positions.shape[1]):
+            if not np.isfinite(positions[p, k]):
+                return p
+    return -1
 
 
 @numba.njit(cache=True)
 def _trilinear_serial(fields, positions, order, scale, out):
+    n = fields.shape[1]
     for q in range(order.shape[0]):
-        p = order[q]
-        _trilinear_one(fields, positions[p, 0], positions[p, 1], positions[p, 2], scale, out, p)
+        _trilinear_point(fields, positions, order[q], scale, n, out)
 
 
 @numba.njit(cache=True, parallel=True)
 def _trilinear_parallel(fields, positions, order, scale, out):
+    n = fields.shape[1]
     for q in numba.prange(order.shape[0]):
-        p = order[q]
-        _trilinear_one(fields, positions[p, 0], positions[p, 1], positions[p, 2], scale, out, p)
+        _trilinear_point(fields, positions, order[q], scale, n, out)
 
 
 def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
@@ -173,16 +197,19 @@ def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
                          f"got {positions.shape}")
     if not (np.isfinite(length) and length > 0):
         raise ValueError(f"length must be positive and finite, got {length}")
-    if not np.isfinite(positions).all():
-        raise ValueError("positions must be finite (a NaN or inf position has no grid cell)")
     out = np.empty((positions.shape[0], fields.shape[0]), dtype=np.float64)
     scale = fields.shape[1] / float(length)
     if dim == 2:
-        (_bilinear_parallel if parallel else _bilinear_serial)(fields, positions, scale, out)
+        bad = (_bilinear_parallel if parallel else _bilinear_serial)(fields, positions, scale, out)
     else:
-        if positions.shape[0] >= _SORT_THRESHOLD_3D:
-            order = _slab_order(positions, scale, fields.shape[1])
-        else:
-            order = np.arange(positions.shape[0], dtype=np.int64)
-        (_trilinear_parallel if parallel else _trilinear_serial)(fields, positions, order, scale, out)
+        bad = _finite_rows(positions)
+        if bad < 0:
+            if positions.shape[0] >= _SORT_THRESHOLD_3D:
+                order = _slab_order(positions, scale, fields.shape[1])
+            else:
+                order = np.arange(positions.shape[0], dtype=np.int64)
+            (_trilinear_parallel if parallel else _trilinear_serial)(fields, positions, order, scale, out)
+    if bad >= 0:
+        raise ValueError(f"positions must be finite (a NaN or inf position has no grid cell): "
+                         f"row {bad} is {positions[bad].tolist()}")
     return out

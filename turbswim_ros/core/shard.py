@@ -29,12 +29,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping
 
+import numba
 import numpy as np
 
-from . import geometry, random_streams, swimmers
+from . import random_streams, swimmers
+from .geometry import dimension_tag, separation_one
 from .params import Parameter, ParameterError, resolve
 from .qlearning import StateChanges, epsilon_greedy
-from .states import StateSpace
+from .states import StateSpace, control_row, state_row
 from .statistics import MASTER, NAIVE
 
 CONTROLLERS = ("adversarial_q", "naive", "external")
@@ -44,6 +46,9 @@ STREAM_MASTER_RELEASE = random_streams.stream_key(random_streams.RELEASE, MASTER
 STREAM_NAIVE_RELEASE = random_streams.stream_key(random_streams.RELEASE, NAIVE)
 STREAM_EXPLORATION = random_streams.stream_key(random_streams.EXPLORATION, MASTER)
 INITIAL_STEP = -1  # the key of the draws made before the first iteration
+
+# Per-master flags of one sense pass (:func:`_sense_kernel`).
+_ARRIVED, _CHANGED, _TERMINAL, _CHOOSE = 1, 2, 4, 8
 
 PARAMETERS = (
     Parameter("num_swimmers", 1000, "smart (master–slave pairs) swimmers in the whole run; "
@@ -99,6 +104,99 @@ class SenseResult:
     state_changes: StateChanges
     arrivals: Arrivals
     observation: Observation
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.ndarray, i: int) -> None:
+    """``T̂ = d/|d|`` into ``out[i]``; a zero separation stays zero (as :func:`.geometry.unit`)."""
+    inverse = 1.0 / distance if distance > 0.0 else 1.0
+    out[i, 0] = d0 * inverse
+    out[i, 1] = d1 * inverse
+    if out.shape[1] == 3:
+        out[i, 2] = d2 * inverse
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _sense_kernel(master_position, master_direction, master_target, master_release_time,
+                  master_previous_velocity, master_has_history, master_frozen,
+                  master_velocity, master_vorticity,
+                  slave_position, slave_direction, slave_target, slave_release_time,
+                  slave_previous_velocity, slave_has_history, slave_frozen,
+                  slave_sampled_velocity, slave_sampled_vorticity,
+                  naive_position, naive_target, naive_frozen,
+                  state, action, omega0, omega1, tolerance, length, target_radius, terminal_update,
+                  target_direction, next_state, reward, flags, naive_arrived,
+                  master_control, slave_control, naive_control, slave_velocity, slave_vorticity,
+                  observed_position, observed_direction, observed_velocity, observed_vorticity, dims):
+    """Everything :meth:`SwimmerShard.sense` computes per swimmer, in one pass over the shard.
+
+    Per master: the minimum-image T̂ and distance, the arrival test, the state,
+    the flags (arrived, state change, terminal change, new action needed),
+    the next state (−1 once arrived), the adversarial reward from the slave's
+    distance, ô of the held action, and a snapshot for the observation. A
+    state change re-initialises the slave to its master (position, p̂,
+    target, clock, history) together with the flow samples: the slave now
+    sits at ``X`` and must be advanced with ``u(X)``, ``ω(X)``, not with the
+    samples of the position it left. The slave swims naively along its own T̂. Per
+    naive swimmer: T̂ (its ô) and the arrival test. Each swimmer's numbers
+    depend on its own row only.
+    """
+    dim = master_position.shape[1]
+    n_omega = master_vorticity.shape[1]
+    for i in range(master_position.shape[0]):
+        for k in range(dim):
+            observed_position[i, k] = master_position[i, k]
+            observed_direction[i, k] = master_direction[i, k]
+            observed_velocity[i, k] = master_velocity[i, k]
+        for k in range(n_omega):
+            observed_vorticity[i, k] = master_vorticity[i, k]
+
+        d0, d1, d2, distance = separation_one(master_position, master_target, i, length)
+        _store_direction(d0, d1, d2, distance, target_direction, i)
+        arrived = distance < target_radius and not master_frozen[i]
+        new_state = state_row(master_vorticity, master_direction, target_direction, i,
+                              omega0, omega1, tolerance, dims)
+        previous = state[i]
+        changed = (not arrived) and previous >= 0 and new_state != previous
+        terminal = arrived and previous >= 0 and terminal_update
+        choose = (not arrived) and (changed or previous < 0)
+        next_state[i] = -1 if arrived else new_state
+        flags[i] = ((_ARRIVED if arrived else 0) | (_CHANGED if changed else 0)
+                    | (_TERMINAL if terminal else 0) | (_CHOOSE if choose else 0))
+
+        s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length)
+        reward[i] = slave_distance - distance
+        if changed:  # the slave restarts from its master
+            for k in range(dim):
+                slave_position[i, k] = master_position[i, k]
+                slave_direction[i, k] = master_direction[i, k]
+                slave_target[i, k] = master_target[i, k]
+                slave_previous_velocity[i, k] = master_previous_velocity[i, k]
+                slave_control[i, k] = target_direction[i, k]
+                slave_velocity[i, k] = master_velocity[i, k]
+            for k in range(n_omega):
+                slave_vorticity[i, k] = master_vorticity[i, k]
+            slave_release_time[i] = master_release_time[i]
+            slave_has_history[i] = master_has_history[i]
+            slave_frozen[i] = master_frozen[i]
+        else:
+            _store_direction(s0, s1, s2, slave_distance, slave_control, i)
+            for k in range(dim):
+                slave_velocity[i, k] = slave_sampled_velocity[i, k]
+            for k in range(n_omega):
+                slave_vorticity[i, k] = slave_sampled_vorticity[i, k]
+        control_row(action[i], target_direction, master_vorticity, i, tolerance, master_control, i, dims)
+
+        n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length)
+        _store_direction(n0, n1, n2, naive_distance, naive_control, i)
+        naive_arrived[i] = naive_distance < target_radius and not naive_frozen[i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _control_of_rows(rows, action, target_direction, vorticity, tolerance, control, dims):
+    """ô of the (new) actions of the given rows, in place."""
+    for r in rows:
+        control_row(action[r], target_direction, vorticity, r, tolerance, control, r, dims)
 
 
 class _Population:
@@ -157,6 +255,8 @@ class SwimmerShard:
         self.release_distance = self.params.release_distance * self.length
         self.target_radius = self.params.target_radius * self.length
         self.controller = self.params.controller
+        self._sensing_constants = state_space.sensing_constants(self.omega_rms)
+        self._dims = dimension_tag(dim)
 
         bounds = np.linspace(0, self.params.num_swimmers, num_shards + 1).round().astype(np.int64)
         ids = np.arange(bounds[shard_id], bounds[shard_id + 1], dtype=np.uint64)
@@ -194,65 +294,67 @@ class SwimmerShard:
         ``[u (dim), ω (1 or 3)]``; ``q`` is the shared Q matrix before this
         iteration's update (``None`` unless the controller is adversarial_q);
         ``dt`` is the step the flow is about to take (re-released swimmers
-        start their clock at ``time + dt``).
+        start their clock at ``time + dt``). ``samples`` is only read.
         """
         count, dim = self.num_local, self.dim
+        width = dim + self.master.vorticity.shape[1]
         samples = np.asarray(samples, dtype=np.float64)
-        if samples.shape != (3 * count, dim + self.master.vorticity.shape[1]):
-            raise ValueError(f"samples must have shape {(3 * count, dim + self.master.vorticity.shape[1])}, "
-                             f"got {samples.shape}")
-        for k, pop in enumerate(self.populations):
-            rows = samples[k * count:(k + 1) * count]
-            pop.velocity = rows[:, :dim]
-            pop.vorticity = rows[:, dim:]
-
+        if samples.shape != (3 * count, width):
+            raise ValueError(f"samples must have shape {(3 * count, width)}, got {samples.shape}")
         master, slave, naive = self.populations
-        arrived_master = self._arrived(master)
-        arrived_naive = self._arrived(naive)
+        master.velocity, master.vorticity = samples[:count, :dim], samples[:count, dim:]
+        naive.velocity, naive.vorticity = samples[2 * count:, :dim], samples[2 * count:, dim:]
+        slave_rows = samples[count:2 * count]
+
+        target_direction = np.empty((count, dim))
+        next_state = np.empty(count, dtype=np.int64)
+        reward = np.empty(count)
+        flags = np.empty(count, dtype=np.uint8)
+        naive_arrived = np.empty(count, dtype=np.bool_)
+        observed = (np.empty((count, dim)), np.empty((count, dim)), np.empty((count, dim)),
+                    np.empty(master.vorticity.shape))
+        _sense_kernel(master.position, master.direction, master.target, master.release_time,
+                      master.previous_velocity, master.has_history, master.frozen,
+                      master.velocity, master.vorticity,
+                      slave.position, slave.direction, slave.target, slave.release_time,
+                      slave.previous_velocity, slave.has_history, slave.frozen,
+                      slave_rows[:, :dim], slave_rows[:, dim:],
+                      naive.position, naive.target, naive.frozen,
+                      self.state, self.action, *self._sensing_constants, self.length,
+                      self.target_radius, bool(self.params.terminal_update),
+                      target_direction, next_state, reward, flags, naive_arrived,
+                      master.control, slave.control, naive.control, slave.velocity, slave.vorticity,
+                      *observed, self._dims)
+
+        arrived_master = np.flatnonzero(flags & _ARRIVED)
+        arrived_naive = np.flatnonzero(naive_arrived)
         arrivals = self._arrivals(time, arrived_master, arrived_naive)
-
-        target_direction = self._target_direction(master)
-        distance = self._distance(master)
-        new_state = self.state_space.classify(master.vorticity, master.direction,
-                                              target_direction, self.omega_rms)
-        sensed = ~arrived_master
-        changed = sensed & (self.state >= 0) & (new_state != self.state)
-        reward = self._distance(slave) - distance
-
-        terminal = arrived_master & (self.state >= 0) & self.params.terminal_update
-        reported = changed | terminal
+        reported = np.flatnonzero(flags & (_CHANGED | _TERMINAL))
         state_changes = StateChanges(
             step=step,
-            swimmer_id=master.ids[reported].copy(),
-            previous_state=self.state[reported].copy(),
-            action=self.action[reported].copy(),
-            next_state=np.where(terminal, -1, new_state)[reported].astype(np.int64),
-            reward=reward[reported].copy(),
-            terminal=terminal[reported].copy(),
+            swimmer_id=master.ids[reported],
+            previous_state=self.state[reported],
+            action=self.action[reported],
+            next_state=next_state[reported],
+            reward=reward[reported],
+            terminal=(flags[reported] & _TERMINAL) != 0,
         )
-
-        # Slaves restart from their master at every state change.
-        slave.copy_from(master, changed)
+        self.state = next_state
         # New actions on a state change and for masters sensed for the first time.
-        choose = sensed & (changed | (self.state < 0))
-        self.state = np.where(sensed, new_state, -1)
-        if choose.any():
-            self.action[choose] = self._choose_actions(self.state[choose], master.ids[choose], step, q)
-
-        observation = Observation(step, time, master.ids, master.position.copy(),
-                                  master.direction.copy(), target_direction, master.velocity.copy(),
-                                  master.vorticity.copy(), self.state.copy())
-        master.control = self.state_space.control_direction(self.action, target_direction,
-                                                            master.vorticity)
-        slave.control = self._target_direction(slave)
-        naive.control = self._target_direction(naive)
+        choose = np.flatnonzero(flags & _CHOOSE)
+        if choose.size:
+            self.action[choose] = self._choose_actions(next_state[choose], master.ids[choose], step, q)
+            _control_of_rows(choose, self.action, target_direction, master.vorticity,
+                             self._sensing_constants[2], master.control, self._dims)
+        observation = Observation(step, time, master.ids, observed[0], observed[1], target_direction,
+                                  observed[2], observed[3], next_state.copy())
 
         # Re-release arrived swimmers; they sit still this step (sampled first at step + 1).
-        if arrived_master.any():
+        if arrived_master.size:
             self._release(master, arrived_master, STREAM_MASTER_RELEASE, step, time + dt)
             slave.copy_from(master, arrived_master)
             self.action[arrived_master] = 0
-        if arrived_naive.any():
+        if arrived_naive.size:
             self._release(naive, arrived_naive, STREAM_NAIVE_RELEASE, step, time + dt)
         return SenseResult(state_changes, arrivals, observation)
 
@@ -274,38 +376,21 @@ class SwimmerShard:
         The fluid velocity is integrated by second-order Adams–Bashforth on
         its sampled history; the swimming term ``V_s p̂`` by the midpoint rule,
         with ``p̂(t + dt/2)`` from the exact orientation flow over half a step,
-        so B = 0 swims exactly along ô and both parts are second order.
+        so B = 0 swims exactly along ô and both parts are second order
+        (:func:`.swimmers.advance_population`, one in-place pass per population).
         """
         for pop in self.populations:
-            moving = ~pop.frozen[:, None]
-            half = swimmers.advance_orientation(pop.direction, pop.control, pop.vorticity, 0.5 * dt,
-                                                self.reorientation_time)
-            new_direction = swimmers.advance_orientation(half, pop.control, pop.vorticity, 0.5 * dt,
-                                                         self.reorientation_time)
-            advected = swimmers.advance_positions(pop.position, pop.velocity, pop.previous_velocity,
-                                                  pop.has_history, dt, self.previous_dt, self.length)
-            new_position = geometry.wrap(advected + (self.swim_speed * dt) * half, self.length)
-            pop.position = np.where(moving, new_position, pop.position)
-            pop.direction = np.where(moving, new_direction, pop.direction)
-            pop.previous_velocity = np.where(moving, pop.velocity, pop.previous_velocity)
-            pop.has_history |= moving[:, 0]
-            pop.frozen[:] = False
+            swimmers.advance_population(pop.position, pop.direction, pop.previous_velocity,
+                                        pop.has_history, pop.frozen, pop.velocity, pop.vorticity,
+                                        pop.control, dt, self.previous_dt, self.swim_speed,
+                                        self.reorientation_time, self.length)
         self.previous_dt = dt
 
     # -- helpers ----------------------------------------------------------
-    def _target_direction(self, pop: _Population) -> np.ndarray:
-        return geometry.unit(geometry.minimum_image(pop.target - pop.position, self.length))
-
-    def _distance(self, pop: _Population) -> np.ndarray:
-        return geometry.torus_distance(pop.position, pop.target, self.length)
-
-    def _arrived(self, pop: _Population) -> np.ndarray:
-        return (self._distance(pop) < self.target_radius) & ~pop.frozen
-
     def _arrivals(self, time: float, arrived_master: np.ndarray, arrived_naive: np.ndarray) -> Arrivals:
         ids = np.concatenate([self.master.ids[arrived_master], self.naive.ids[arrived_naive]])
-        population = np.concatenate([np.full(arrived_master.sum(), MASTER, dtype=np.uint8),
-                                     np.full(arrived_naive.sum(), NAIVE, dtype=np.uint8)])
+        population = np.concatenate([np.full(len(arrived_master), MASTER, dtype=np.uint8),
+                                     np.full(len(arrived_naive), NAIVE, dtype=np.uint8)])
         release = np.concatenate([self.master.release_time[arrived_master],
                                   self.naive.release_time[arrived_naive]])
         return Arrivals(ids, population, release, np.full(len(ids), float(time)))
@@ -321,6 +406,7 @@ class SwimmerShard:
 
     def _release(self, pop: _Population, mask: np.ndarray, stream: int, step: int,
                  release_time: float) -> None:
+        """New targets, positions and p̂ for the swimmers selected by ``mask`` (boolean or indices)."""
         ids = pop.ids[mask]
         target, position, direction = swimmers.release(
             random_streams.uniforms(self.seed, stream, ids, step, swimmers.RELEASE_UNIFORMS[self.dim]),

@@ -29,6 +29,7 @@ import math
 import numba
 import numpy as np
 
+from .geometry import dimension_tag
 from .params import Parameter, resolve
 
 __all__ = [
@@ -146,7 +147,7 @@ class StateSpace(ABC):
         """
         w, p, t = self._inputs(vorticity, {"direction": direction, "target_direction": target_direction})
         state = np.empty(t.shape[0], dtype=np.int64)
-        _classify_kernel(w, p, t, *self.sensing_constants(omega_rms), state)
+        _classify_kernel(w, p, t, *self.sensing_constants(omega_rms), dimension_tag(self.dim), state)
         return state
 
     def control_direction(self, action: np.ndarray, target_direction: np.ndarray,
@@ -155,7 +156,7 @@ class StateSpace(ABC):
         w, t = self._inputs(vorticity, {"target_direction": target_direction})
         action = self._actions(action, t.shape[0])
         out = np.empty_like(t)
-        _control_kernel(action, t, w, _PARALLEL_TOLERANCE, out)
+        _control_kernel(action, t, w, _PARALLEL_TOLERANCE, dimension_tag(self.dim), out)
         return out
 
     def _inputs(self, vorticity: np.ndarray, vectors: dict[str, np.ndarray]) -> tuple:
@@ -264,21 +265,22 @@ def _control_3d(action: int, z: np.ndarray, w: np.ndarray, i: int, tolerance: fl
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def state_row(w: np.ndarray, p: np.ndarray, t: np.ndarray, i: int, omega0: float, omega1: float,
-              tolerance: float) -> int:
-    """The state of row i from ω, p̂, T̂ in 2D or 3D (by ``t.shape[1]``), for the swimmer kernels.
+              tolerance: float, dims: tuple) -> int:
+    """The state of row i from ω, p̂, T̂, for the swimmer kernels; 2D or 3D by ``len(dims)``.
 
-    ``omega0``, ``omega1``, ``tolerance`` come from :meth:`StateSpace.sensing_constants`.
+    ``omega0``, ``omega1``, ``tolerance`` come from :meth:`StateSpace.sensing_constants`;
+    ``dims`` is :func:`.geometry.dimension_tag`.
     """
-    if t.shape[1] == 2:
+    if len(dims) == 2:
         return _state_2d(w, p, t, i, omega0)
     return _state_3d(w, p, t, i, omega0, omega1, tolerance)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def control_row(action: int, t: np.ndarray, w: np.ndarray, i: int, tolerance: float,
-                out: np.ndarray, j: int) -> None:
-    """ô of ``action`` for row i (T̂ ``t[i]``, ω ``w[i]``), written to ``out[j]``, 2D or 3D."""
-    if t.shape[1] == 2:
+                out: np.ndarray, j: int, dims: tuple) -> None:
+    """ô of ``action`` for row i (T̂ ``t[i]``, ω ``w[i]``), written to ``out[j]``; 2D or 3D by ``len(dims)``."""
+    if len(dims) == 2:
         _control_2d(action, t, i, out, j)
     else:
         _control_3d(action, t, w, i, tolerance, out, j)
@@ -286,16 +288,16 @@ def control_row(action: int, t: np.ndarray, w: np.ndarray, i: int, tolerance: fl
 
 @numba.njit(cache=True, error_model="numpy")
 def _classify_kernel(w: np.ndarray, p: np.ndarray, t: np.ndarray, omega0: float, omega1: float,
-                     tolerance: float, state: np.ndarray) -> None:
+                     tolerance: float, dims: tuple, state: np.ndarray) -> None:
     for i in range(t.shape[0]):
-        state[i] = state_row(w, p, t, i, omega0, omega1, tolerance)
+        state[i] = state_row(w, p, t, i, omega0, omega1, tolerance, dims)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _control_kernel(action: np.ndarray, t: np.ndarray, w: np.ndarray, tolerance: float,
-                    out: np.ndarray) -> None:
+                    dims: tuple, out: np.ndarray) -> None:
     for i in range(t.shape[0]):
-        control_row(action[i], t, w, i, tolerance, out, i)
+        control_row(action[i], t, w, i, tolerance, out, i, dims)
 
 
 def orthonormal_triad(target_direction: np.ndarray,

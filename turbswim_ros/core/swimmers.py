@@ -27,6 +27,14 @@ along which ``tan(θ/2)`` decays as ``exp(−t/2B)`` (θ the angle between p̂ a
 gives p̂ = ô exactly, and B = ∞ leaves the pure rotation. Both parts preserve
 |p̂| = 1; the result is renormalised against round-off.
 
+In 2D the Strang step is evaluated in homogeneous half-angle coordinates
+``u ∝ (cos θ/2, sin θ/2)`` of p̂ relative to ô, in which both exact flows are
+linear: ``A(t)`` is ``diag(1, exp(−t/2B))`` and ``R(t)`` the rotation of u by
+``ω t/4``. One step is then a 2×2 matrix (one sin/cos pair, shared by the two
+half steps of :func:`advance_population`) and p̂ is read back as
+``cos θ ô + sin θ ô⊥``: the same composition of exact flows, without the
+square roots and divisions of the vector form (3D keeps the vector form).
+
 Release and arrival (caption of the paper's trapping figure): targets uniform in the box, the
 swimmer placed at torus distance ``r₀`` (default L/3) from its target in a
 uniformly random direction, with a uniformly random p̂; it has arrived once
@@ -43,7 +51,7 @@ import numba
 import numpy as np
 
 from . import geometry
-from .geometry import wrap_one
+from .geometry import dimension_tag, wrap_one
 from .params import ParameterError
 from .random_streams import unit_vectors
 
@@ -81,16 +89,15 @@ def swimmer_velocity(flow_velocity: np.ndarray, direction: np.ndarray, swim_spee
 
 
 # -- per-swimmer kernels ------------------------------------------------------------------------
-# Each helper works on one row ``i`` in place and is inlined into the loops
-# below; the arithmetic of a swimmer is the same in any batch (no fastmath, no
+# Helpers take and return scalars (or work on one row ``i`` in place) and are
+# inlined into the loops below; loops over components stay in the kernels
+# themselves (an inlined helper holding a loop measured up to 2x slower). The
+# arithmetic of a swimmer is the same in any batch (no fastmath, no
 # reductions across swimmers), hence shard-independent.
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _ab2_row(x: np.ndarray, v: np.ndarray, v_previous: np.ndarray, i: int, history: bool,
-             dt: float, half_ratio: float, length: float) -> None:
-    """Row i of :func:`advance_positions`: ``wrap(x + dt·[(1 + r/2) v − (r/2) v_prev])`` or Euler."""
-    for k in range(x.shape[1]):
-        increment = (1.0 + half_ratio) * v[i, k] - half_ratio * v_previous[i, k] if history else v[i, k]
-        x[i, k] = wrap_one(x[i, k] + dt * increment, length)
+def _ab2_increment(v: float, v_previous: float, history: bool, half_ratio: float) -> float:
+    """Velocity of one AB2 step, ``(1 + r/2) v − (r/2) v_prev`` (``half_ratio = r/2``), or ``v`` (Euler)."""
+    return (1.0 + half_ratio) * v - half_ratio * v_previous if history else v
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -176,6 +183,45 @@ def _strang_row(p: np.ndarray, o: np.ndarray, w: np.ndarray, i: int, q: float,
     _align(p, o, i, q, dim)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _half_angle_2d(px: float, py: float, ox: float, oy: float) -> tuple[float, float]:
+    """Homogeneous half-angle coordinates ``u ∝ (cos θ/2, sin θ/2)`` of p̂ relative to ô (2D).
+
+    θ is the counter-clockwise angle from ô to p̂, ``c = cos θ = ô·p̂``,
+    ``s = sin θ = ô × p̂``; ``u = (1 + c, s)`` or, on the far side (c < 0,
+    avoiding the cancellation in 1 + c), the proportional ``(s, 1 − c)``.
+    """
+    c = ox * px + oy * py
+    s = ox * py - oy * px
+    return (1.0 + c, s) if c >= 0.0 else (s, 1.0 - c)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _strang_matrix_2d(angle: float, q: float) -> tuple[float, float, float, float]:
+    """``M = D(q) R(angle) D(q)``: a Strang step ``A(t/2) R(t) A(t/2)`` in half-angle coordinates.
+
+    In 2D both exact flows of eq. (4) are linear maps of ``u`` (module
+    docstring): the alignment ``tan(θ/2) → q tan(θ/2)`` is ``D(q) = diag(1, q)``
+    and the rotation of p̂ by ``ω t/2`` is the rotation of u by
+    ``angle = ω t/4``. ``q = exp(−t/4B)`` is that of each alignment half.
+    """
+    c, s = math.cos(angle), math.sin(angle)
+    return c, -q * s, q * s, (q * q) * c
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _direction_2d(u0: float, u1: float, ox: float, oy: float, q: float) -> tuple[float, float]:
+    """p̂ = cos θ ô + sin θ ô⊥ from half-angle coordinates (``cos θ = (u0² − u1²)/|u|²``,
+    ``sin θ = 2 u0 u1/|u|²``, a unit vector by construction); exactly ô where q = 0 (B = 0)."""
+    r2 = u0 * u0 + u1 * u1
+    if q == 0.0 or not r2 > 0.0:
+        return ox, oy
+    inverse = 1.0 / r2
+    c = (u0 * u0 - u1 * u1) * inverse
+    s = 2.0 * u0 * u1 * inverse
+    return c * ox - s * oy, c * oy + s * ox
+
+
 @numba.njit(cache=True, error_model="numpy")
 def alignment_factor(t: float, b: float) -> float:
     """q = exp(−t/2B): 0 for B = 0, exactly 1 for B = ∞, without dividing by zero."""
@@ -198,11 +244,19 @@ def _align_kernel(p: np.ndarray, o: np.ndarray, t: float, b: np.ndarray) -> None
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, b: np.ndarray) -> None:
-    dim = p.shape[1]
+def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, b: np.ndarray,
+                        dims: tuple) -> None:
+    dim = len(dims)
     for i in range(p.shape[0]):
-        ca, sa, ka = _rotation(w, i, 0.5 * dt, dim)
-        _strang_row(p, o, w, i, alignment_factor(0.5 * dt, b[i]), ca, sa, ka, dim)
+        q = alignment_factor(0.5 * dt, b[i])
+        if dim == 2:
+            ox, oy = o[i, 0], o[i, 1]
+            u0, u1 = _half_angle_2d(p[i, 0], p[i, 1], ox, oy)
+            m00, m01, m10, m11 = _strang_matrix_2d(w[i, 0] * (0.25 * dt), q)
+            p[i, 0], p[i, 1] = _direction_2d(m00 * u0 + m01 * u1, m10 * u0 + m11 * u1, ox, oy, q)
+        else:
+            ca, sa, ka = _rotation(w, i, 0.5 * dt, dim)
+            _strang_row(p, o, w, i, q, ca, sa, ka, dim)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -211,15 +265,18 @@ def _positions_kernel(x: np.ndarray, v: np.ndarray, v_previous: np.ndarray, hist
     ab2 = previous_dt > 0.0
     half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
     for i in range(x.shape[0]):
-        _ab2_row(x, v, v_previous, i, ab2 and history[i], dt, half_ratio, length)
+        moving_history = ab2 and history[i]
+        for k in range(x.shape[1]):
+            increment = _ab2_increment(v[i, k], v_previous[i, k], moving_history, half_ratio)
+            x[i, k] = wrap_one(x[i, k] + dt * increment, length)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
                     has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                     vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,
-                    swim_speed: float, q: float, length: float) -> None:
-    dim = position.shape[1]
+                    swim_speed: float, q: float, length: float, dims: tuple) -> None:
+    dim = len(dims)  # a compile-time constant: one loop per dimension (geometry.dimension_tag)
     quarter = 0.5 * (0.5 * dt)  # each half step is a Strang step of dt/2: R over dt/2, A over dt/4
     ab2 = previous_dt > 0.0
     half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
@@ -228,14 +285,31 @@ def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_veloci
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
             frozen[i] = False
             continue
-        ca, sa, ka = _rotation(vorticity, i, quarter, dim)
-        _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)  # p̂(t + dt/2)
-        _ab2_row(position, velocity, previous_velocity, i, ab2 and has_history[i], dt, half_ratio, length)
+        # p̂(t + dt/2) by one Strang step of dt/2, written to the direction row
+        if dim == 2:
+            ox, oy = control[i, 0], control[i, 1]
+            u0, u1 = _half_angle_2d(direction[i, 0], direction[i, 1], ox, oy)
+            m00, m01, m10, m11 = _strang_matrix_2d(vorticity[i, 0] * (0.5 * quarter), q)
+            u0, u1 = m00 * u0 + m01 * u1, m10 * u0 + m11 * u1
+            direction[i, 0], direction[i, 1] = _direction_2d(u0, u1, ox, oy, q)
+        else:
+            ca, sa, ka = _rotation(vorticity, i, quarter, dim)
+            _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)
+        # X(t + dt): AB2 (Euler without history) on u, midpoint rule on V_s p̂
+        history = ab2 and has_history[i]
         for k in range(dim):
-            position[i, k] = wrap_one(position[i, k] + swim * direction[i, k], length)
-            previous_velocity[i, k] = velocity[i, k]
+            v = velocity[i, k]
+            x = wrap_one(position[i, k] + dt * _ab2_increment(v, previous_velocity[i, k], history, half_ratio),
+                         length)
+            position[i, k] = wrap_one(x + swim * direction[i, k], length)
+            previous_velocity[i, k] = v
         has_history[i] = True
-        _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)  # p̂(t + dt)
+        # p̂(t + dt) by a second Strang step of dt/2 (same M / rotation coefficients)
+        if dim == 2:
+            direction[i, 0], direction[i, 1] = _direction_2d(m00 * u0 + m01 * u1, m10 * u0 + m11 * u1,
+                                                             ox, oy, q)
+        else:
+            _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)
 
 
 # -- public functions ---------------------------------------------------------------------------
@@ -342,7 +416,7 @@ def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
     so the result of a swimmer does not depend on the batch.
     """
     p, w, o, b = _orientation_inputs(direction, vorticity, control_direction, reorientation_time)
-    _orientation_kernel(p, o, w, float(dt), b)
+    _orientation_kernel(p, o, w, float(dt), b, dimension_tag(p.shape[1]))
     return p
 
 
@@ -370,10 +444,10 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_vel
         raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
     q = alignment_factor(0.5 * (0.5 * float(dt)), float(reorientation_time))
     _advance_kernel(position, direction, previous_velocity, has_history, frozen,
-                    np.ascontiguousarray(velocity, dtype=np.float64),
-                    np.ascontiguousarray(vorticity, dtype=np.float64),
-                    np.ascontiguousarray(control_direction, dtype=np.float64),
-                    float(dt), float(previous_dt), float(swim_speed), q, float(length))
+                    np.asarray(velocity, dtype=np.float64), np.asarray(vorticity, dtype=np.float64),
+                    np.asarray(control_direction, dtype=np.float64),
+                    float(dt), float(previous_dt), float(swim_speed), q, float(length),
+                    dimension_tag(position.shape[1]))
 
 
 def release(uniforms: np.ndarray, dim: int, length: float,

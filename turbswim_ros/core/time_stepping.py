@@ -29,7 +29,8 @@ exactly, and are tested against every equation of the package
 Both update the state in place on preallocated buffers; the combination of
 each stage is one fused numba loop (no temporaries). A caller that already
 holds ``N(u_n, t_n)`` (the flow computes it together with the fields it hands
-to swimmers) passes it as ``tendency0``.
+to swimmers) passes it as ``tendency0``, ideally computed in the scheme's
+``first_tendency`` buffer.
 """
 
 from __future__ import annotations
@@ -166,6 +167,11 @@ class IntegratingFactorRK3:
         self._tendency = np.zeros(shape, dtype=complex)
         self._factors = _Cache()
 
+    @property
+    def first_tendency(self) -> np.ndarray:
+        """Buffer in which a caller may compute ``tendency0`` (saves a copy)."""
+        return self._tendency
+
     def _build(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         L = self.linear.ravel()
         return np.exp(L * dt), np.exp(L * (0.5 * dt)), np.exp(L * (-0.5 * dt))
@@ -216,6 +222,11 @@ class ExponentialAB2:
         self._previous = np.zeros(shape, dtype=complex)
         self._previous_dt: float | None = None
         self._factors = _Cache()
+
+    @property
+    def first_tendency(self) -> np.ndarray:
+        """Buffer in which a caller may compute ``tendency0`` (then no copy is made)."""
+        return self._current
 
     def _build(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         e, phi1, phi2 = phi_functions(self.linear.ravel() * dt)

@@ -30,15 +30,15 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from .. import topics
-from ..core.engine import split_seeds
+from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
 from ..core.params import ParameterError
 from ..io.records import (clock_record, flow_diagnostics_record, parameters_record,
                           vorticity_snapshot_record)
 from .graph_io import (Rejected, check_step, fill, flow_samples_record, latched_qos, lockstep_qos,
                        positions_from_request, shard_bounds)
-from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, run_node
+from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections, qualified
+from .runner import GraphNode, StopFlag, node_main
 
 NODE_NAME = "flow_solver"
 SECTIONS = ("run", "flow", "swimmers", "graph")
@@ -92,23 +92,18 @@ class FlowSolver(GraphNode):
 
     # -- start-up ----------------------------------------------------------
     def _build_flow(self, run: dict[str, Any], given_flow: dict[str, Any]) -> Flow:
-        """The engine's construction: load ``run.flow_state`` or build from the flow section; flow RNG."""
-        rng = split_seeds(run["seed"])["flow"]
-        if run["flow_state"]:
-            try:
-                flow = Flow.load(run["flow_state"], overrides=given_flow)
-            except FileNotFoundError:
-                raise ParameterError(f"parameter 'run.flow_state' = {run['flow_state']!r} is invalid: "
-                                     "no such file") from None
-            declared = self.sections["flow"]
-            if (flow.dim, flow.n) != (declared["dimension"], declared["n"]):
-                raise ParameterError(
-                    f"parameter 'flow.dimension' = {declared['dimension']} / 'flow.n' = {declared['n']} "
-                    f"is invalid: run.flow_state holds a {flow.dim}D flow of n = {flow.n}; set both in "
-                    "the flow section (the shards read them)")
-        else:
-            flow = Flow(given_flow, rng=rng)
-        flow.rng = rng
+        """The engine's construction (:func:`~turbswim_ros.core.engine.build_flow`), flow RNG included."""
+        try:
+            flow = build_flow(given_flow, run, split_seeds(run["seed"])["flow"],
+                              lambda text: self.get_logger().info(text))
+        except ParameterError as exc:       # the grid's own checks (e.g. forcing below n/3)
+            raise ParameterError(qualified(exc, "flow")) from None
+        declared = self.sections["flow"]
+        if (flow.dim, flow.n) != (declared["dimension"], declared["n"]):
+            raise ParameterError(
+                f"parameter 'flow.dimension' = {declared['dimension']} / 'flow.n' = {declared['n']} "
+                f"is invalid: run.flow_state holds a {flow.dim}D flow of n = {flow.n}; set both in "
+                "the flow section (the shards read them)")
         return flow
 
     def _publish_parameters(self) -> None:
@@ -145,7 +140,7 @@ class FlowSolver(GraphNode):
         flow = self.flow
         missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
         self.spin_until(lambda: len(self.requests) == self.num_shards,
-                        f"SampleRequest(step 0) from every shard (missing {missing()})")
+                        lambda: f"SampleRequest(step 0) from every shard (missing {missing()})")
         # Everything published from now on is volatile: be sure it has readers.
         self.wait_matched([(p, f"swimmer shard {k}") for k, p in enumerate(self.sample_publishers)]
                           + [(self.clock_publisher, "the learner"),
@@ -154,40 +149,48 @@ class FlowSolver(GraphNode):
         dt = flow.cfl_dt()
         while True:
             n = self.step
+            if n == 1:
+                self.reset_timings()             # the closing line covers iterations 1 ... end
             self.spin_until(lambda: len(self.requests) == self.num_shards,
-                            f"SampleRequest(step {n}) from every shard (missing {missing()})")
+                            lambda: f"SampleRequest(step {n}) from every shard (missing {missing()})")
             time = flow.time
             final = time + dt >= self.end_time or (self.max_steps > 0 and n + 1 == self.max_steps)
             for shard in range(self.num_shards):
-                samples = flow.sample(self.requests[shard])
-                record = flow_samples_record(n, time, dt, shard, samples, self.u_rms, self.omega_rms, final)
-                self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
-            self.clock_publisher.publish(fill(Clock(), clock_record(time)))
-            if n % self.diagnostics_interval == 0:
-                k, E = flow.spectrum()
-                diag = {**flow.diagnostics(), "time": time, "dt": dt}
-                self.diagnostics_publisher.publish(
-                    fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, n)))
-            if self.snapshot_interval and n % self.snapshot_interval == 0:
-                self.snapshot_publisher.publish(
-                    fill(self._msg["snapshot"](), vorticity_snapshot_record(flow, n, self.decimation)))
+                with self.timed("sample"):
+                    samples = flow.sample(self.requests[shard])
+                with self.timed("publish"):
+                    record = flow_samples_record(n, time, dt, shard, samples, self.u_rms, self.omega_rms,
+                                                 final)
+                    self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
+            with self.timed("diagnostics"):
+                self.clock_publisher.publish(fill(Clock(), clock_record(time)))
+                if n % self.diagnostics_interval == 0:
+                    k, E = flow.spectrum()
+                    diag = {**flow.diagnostics(), "time": time, "dt": dt}
+                    self.diagnostics_publisher.publish(
+                        fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, n)))
+                if self.snapshot_interval and n % self.snapshot_interval == 0:
+                    self.snapshot_publisher.publish(
+                        fill(self._msg["snapshot"](), vorticity_snapshot_record(flow, n, self.decimation)))
             self.requests.clear()
             self.step = n + 1
-            flow.step(dt)                    # overlaps with the shards' sensing and integration
+            with self.timed("dns"):
+                flow.step(dt)                # overlaps with the shards' sensing and integration
+                if not final:
+                    dt = flow.cfl_dt()
             if final:
                 break
-            dt = flow.cfl_dt()
         self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
-                               f"{self.dropped} message(s) dropped")
+                               f"{self.dropped} message(s) dropped; {self.timings()}")
         self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,
                                                       self.snapshot_publisher])
 
 
-def main(args: Sequence[str] | None = None) -> None:
-    """Entry point of the ``flow_solver`` executable."""
-    sys.exit(run_node(NODE_NAME, FlowSolver, args))
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``flow_solver`` executable; returns the exit status (docs/protocol.md)."""
+    return node_main(NODE_NAME, __doc__, FlowSolver, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

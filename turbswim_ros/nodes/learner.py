@@ -62,7 +62,7 @@ from .graph_io import (Rejected, arrivals_from_message, cdr_stamp_ns, check_step
                        latched_qos, lockstep_qos, q_qos, set_stamp, shard_bounds,
                        state_changes_from_message)
 from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, run_node
+from .runner import GraphNode, StopFlag, node_main
 
 NODE_NAME = "learner"
 SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
@@ -95,25 +95,20 @@ def cdr_step(data: bytes | memoryview) -> int | None:
 
 
 class _RunView:
-    """What the train CLI's progress printer and summary read from an Engine, for a graph run."""
+    """What the train CLI's :class:`ProgressPrinter` reads from an Engine, for a graph run."""
 
     class _Flow:
-        def __init__(self, view: "_RunView") -> None:
-            self._view, self.time = view, view.start_time
+        time = 0.0
 
-        def diagnostics(self) -> dict[str, float]:
-            return dict(self._view.reference)
-
-    def __init__(self, learner: Learner, state_space: Any, duration: float) -> None:
-        self.learner, self.state_space = learner, state_space
+    def __init__(self, duration: float) -> None:
         self.arrivals = ArrivalLog()
-        self.flow_diagnostics: list[dict[str, float]] = []
+        self.flow_diagnostics: list[dict[str, float]] = []   # decoded diagnostics, for the CSV
         self.reference: dict[str, float] = {}
         self.u_rms = self.omega_rms = self.tau_omega = float("nan")
         self.start_time = 0.0
         self.step_index = 0
         self.run_params = type("RunParams", (), {"duration": duration})()
-        self.flow = self._Flow(self)
+        self.flow = self._Flow()
 
 
 class LearnerNode(GraphNode):
@@ -151,7 +146,7 @@ class LearnerNode(GraphNode):
         else:
             self.learner = Learner(space.num_states, space.num_actions, self.given["learning"],
                                    rng=split_seeds(run["seed"])["arbitration"])
-        self.view = _RunView(self.learner, space, run["duration"])
+        self.view = _RunView(run["duration"])
 
         # The run folder and its log.
         if output_dir:
@@ -222,7 +217,8 @@ class LearnerNode(GraphNode):
         if self.logger.finished:
             return
         stamp = cdr_stamp_ns(data) if stamp_ns is None else stamp_ns
-        self.logger.write(topic, topics.type_of(topic), data, self.start_ns if stamp is None else stamp)
+        with self.timed("log"):            # (inside "wait" when called from a callback)
+            self.logger.write(topic, topics.type_of(topic), data, self.start_ns if stamp is None else stamp)
 
     def _log_raw(self, topic: str):
         def callback(data: bytes) -> None:
@@ -355,9 +351,11 @@ class LearnerNode(GraphNode):
         self.printer = ProgressPrinter(stream=sys.stdout)
         while True:
             n = self.step
+            if n == 1:
+                self.reset_timings()             # the closing line covers iterations 1 ... end
             missing = lambda: sorted(set(range(self.num_shards)) - set(self.changes))  # noqa: E731
             self.spin_until(lambda: len(self.changes) == self.num_shards,
-                            f"StateChanges(step {n}) from every shard (missing {missing()})")
+                            lambda: f"StateChanges(step {n}) from every shard (missing {missing()})")
             parts = [self.changes[k] for k in range(self.num_shards)]
             self.changes = {}
             batch = StateChanges.concatenate([p[0] for p in parts], step=n)
@@ -366,12 +364,14 @@ class LearnerNode(GraphNode):
             if n == 0:                           # the initial Q, logged at t_0 (known from now on)
                 set_stamp(self.initial_q, time)
                 self._write(topics.Q_MATRIX, serialize_message(self.initial_q), nanoseconds_from_time(time))
-            applied = self.learner.process(batch)
+            with self.timed("learn"):
+                applied = self.learner.process(batch)
             self.processed_final = final
             self.step = n + 1
             version = self.learner.version
-            self._publish_q(n, applied, time=time,
-                            log=bool(len(applied)) or final or version % graph["log_q_interval"] == 0)
+            with self.timed("publish"):
+                self._publish_q(n, applied, time=time,
+                                log=bool(len(applied)) or final or version % graph["log_q_interval"] == 0)
             self.expected_arrivals[n] = {k: int(p[1].num_arrivals) for k, p in enumerate(parts)}
             self._flush_arrivals()
             self.view.step_index = n + 1
@@ -381,14 +381,15 @@ class LearnerNode(GraphNode):
                 self._checkpoint()
             if final:
                 break
-        self.spin_until(lambda: self.flushed_step >= n, f"the arrivals of the last steps "
+        self.spin_until(lambda: self.flushed_step >= n, lambda: "the arrivals of the last steps "
                         f"(reported but not received: steps > {self.flushed_step})",
                         timeout=min(self.timeout_s, 10.0))
         self.spin_for(0.3)                    # the last status, states and clock messages
         if self.clock_time is not None:
             self.view.flow.time = max(self.view.flow.time, self.clock_time)
         self.get_logger().info(f"done: {n + 1} steps, Q version {self.learner.version}, "
-                               f"{len(self.view.arrivals)} arrivals, {self.dropped} message(s) dropped")
+                               f"{len(self.view.arrivals)} arrivals, {self.dropped} message(s) dropped; "
+                               f"{self.timings()}")
 
     def _progress(self, steps: int, final: bool) -> None:
         interval = self.graph["progress_interval"]
@@ -413,39 +414,44 @@ class LearnerNode(GraphNode):
         self._closed = True
         try:
             if not self.logger.finished:
-                for node, values in sorted(self.node_parameters.items()):
-                    self.logger.write_parameters(node, _flatten(values))
-                view = self.view
-                if np.isfinite(view.omega_rms):
-                    self.logger.write_parameters(REFERENCE_NODE, {
-                        "u_rms": view.u_rms, "omega_rms": view.omega_rms, "tau_omega": view.tau_omega,
-                        "dimension": self.dim, "start_time": view.start_time})
-                for section, values in self.sections.items():
-                    if section == "flow":
-                        values = self.node_parameters.get("flow_solver", {}).get("flow", values)
-                    self.logger.write_parameters(section, values)
+                self._log_parameters()
         finally:
             self.logger.finish()
         self._checkpoint()
         self._write_outputs()
 
+    def _log_parameters(self) -> None:
+        """Every node's parameters as Metadata; per section and the reference statistics also as
+        ``/turbswim/parameters`` messages, the records the engine's log holds (the report reads them)."""
+        for node, values in sorted(self.node_parameters.items()):
+            self.logger.write_parameters(node, _flatten(values))
+        records = {}
+        for section, values in self.sections.items():
+            if section == "flow":                 # the flow solver's view (run.flow_state resolved)
+                values = self.node_parameters.get("flow_solver", {}).get("flow", values)
+            records[section] = values
+        view = self.view
+        if np.isfinite(view.omega_rms):
+            records[REFERENCE_NODE] = {"u_rms": view.u_rms, "omega_rms": view.omega_rms,
+                                       "tau_omega": view.tau_omega, "dimension": self.dim,
+                                       "start_time": view.start_time}
+        for node, values in records.items():
+            self.logger.write_parameters(node, values)
+            msg = fill(String(), parameters_record(node, values))
+            self._write(topics.PARAMETERS, serialize_message(msg), self.start_ns)
+
     def _write_outputs(self) -> None:
+        """Arrays beside the log, and the summary made from the MCAP log alone (the train CLI's report)."""
         from ..cli.train import write_report
 
         view, folder = self.view, self.folder
         view.arrivals.save(folder / "arrivals.csv")
         np.savez_compressed(folder / "q_history.npz", q=self.learner.q, **self.learner.history.to_arrays())
         run_folder.write_table(folder / "flow_diagnostics.csv", view.flow_diagnostics)
-        if not np.isfinite(view.tau_omega):
-            return                               # stopped before the flow solver said anything
-        if not view.flow_diagnostics:
-            view.flow_diagnostics.append(dict(view.reference))
-        # The summary comes from the finished MCAP log alone, as for the in-process engine
-        # (lead engineer: train.summarise was replaced by train.write_report).
-        write_report(folder / MCAP_NAME, folder, figures=False)
-        run_folder.write_json(folder / "graph.json", {
-            "num_shards": self.num_shards, "dropped_by_learner": self.dropped,
-            "q_version": self.learner.version, "completed": self.processed_final})
+        try:
+            write_report(folder / MCAP_NAME, folder, figures=False)
+        except Exception as exc:               # a summary must never cost the log or the checkpoint
+            self.get_logger().error(f"no summary written: {type(exc).__name__}: {exc}")
 
 
 def _diagnostics_dict(msg: Any) -> dict[str, float]:
@@ -464,10 +470,10 @@ def _flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def main(args: Sequence[str] | None = None) -> None:
-    """Entry point of the ``learner`` executable."""
-    sys.exit(run_node(NODE_NAME, LearnerNode, args))
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``learner`` executable; returns the exit status (docs/protocol.md)."""
+    return node_main(NODE_NAME, __doc__, LearnerNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

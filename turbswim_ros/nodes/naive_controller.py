@@ -26,7 +26,7 @@ from .. import topics
 from ..io.records import parameters_record
 from .graph_io import fill, latched_qos, lockstep_qos
 from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, run_node
+from .runner import GraphNode, StopFlag, node_main
 
 NODE_NAME = "naive_controller"
 
@@ -83,10 +83,10 @@ class NaiveController(GraphNode):
         self.get_logger().info(f"every shard has left: {self.answered} observation(s) answered")
 
 
-def main(args: Sequence[str] | None = None) -> None:
-    """Entry point of the ``naive_controller`` executable."""
-    sys.exit(run_node(NODE_NAME, NaiveController, args))
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``naive_controller`` executable; returns the exit status (docs/protocol.md)."""
+    return node_main(NODE_NAME, __doc__, NaiveController, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

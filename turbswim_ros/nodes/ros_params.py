@@ -13,7 +13,7 @@ Every node reads one parameter file in ROS format::
         graph:    {max_steps: 0, timeout_s: 60.0, ...}
 
 Nested mappings become dotted ROS parameter names (``flow.n``). The sections
-are those of the in-process engine's run files (:data:`turbswim_ros.core.engine.SECTIONS`)
+are those of the in-process engine's run files (:data:`turbswim_ros.core.run_file.SECTIONS`)
 plus ``graph`` (:data:`GRAPH_PARAMETERS`, the node graph's own settings), so an
 engine run file wrapped in ``/**: ros__parameters:`` is a valid parameter file.
 
@@ -35,6 +35,7 @@ from ..core import learner as learner_module
 from ..core import shard as shard_module
 from ..core.flow import Flow
 from ..core.params import Parameter, ParameterError, resolve
+from ..core.run_file import GRAPH_SECTION, SECTIONS, ros_parameter_file, unwrap_ros_parameters
 from ..core.states import parameters as state_parameters
 from ..io.mcap_log import MCAP_LOGGER_PARAMETERS
 
@@ -69,9 +70,6 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("checkpoint_interval", 1000, "iterations between Q checkpoints of the learner "
               "(0: only at the end)", unit="iterations", kind="int", low=0),
 ) + MCAP_LOGGER_PARAMETERS
-
-GRAPH_SECTION = "graph"
-SECTIONS: tuple[str, ...] = tuple(engine_module.SECTIONS) + (GRAPH_SECTION,)
 
 #: Node-level parameters (outside the sections) that more than one node reads.
 NUM_SHARDS = Parameter("num_shards", 1, "number of swimmer shards in the graph", kind="int", low=1,
@@ -202,54 +200,9 @@ def declare_node_parameter(node: Any, parameter: Parameter, default: Any = None)
     return resolve((parameter,), {parameter.name: value}).as_dict()[parameter.name]
 
 
-def unwrap_ros_parameters(document: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split a ROS parameter file (or a plain engine run file) into (sections, node-level values).
-
-    Accepts ``{/**: {ros__parameters: {...}}}``, ``{node_name: {ros__parameters: {...}}}``
-    (the entries of every node are merged in file order) and the engine's bare
-    ``{run: ..., flow: ...}``. Dotted keys (``flow.n: 64``) are nested.
-    """
-    if not isinstance(document, Mapping):
-        raise ParameterError("a parameter file must be a mapping")
-    bodies = [body["ros__parameters"] for body in document.values()
-              if isinstance(body, Mapping) and "ros__parameters" in body]
-    if not bodies:
-        bodies = [document]
-    sections: dict[str, dict[str, Any]] = {}
-    node_values: dict[str, Any] = {}
-    for body in bodies:
-        for key, value in (body or {}).items():
-            head, dot, rest = str(key).partition(".")
-            if dot:
-                sections.setdefault(head, {})[rest] = value
-            elif head in SECTIONS:
-                if value is not None and not isinstance(value, Mapping):
-                    raise ParameterError(f"section '{head}' must be a mapping, got {value!r}")
-                sections.setdefault(head, {}).update(value or {})
-            else:
-                node_values[head] = value
-    return sections, node_values
-
-
-def ros_parameter_file(sections: Mapping[str, Mapping[str, Any]],
-                       node_values: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The ``/**: ros__parameters:`` document of resolved sections and node-level values."""
-    body: dict[str, Any] = dict(node_values or {})
-    for section, values in sections.items():
-        body[section] = {key: _plain(value) for key, value in values.items()}
-    return {"/**": {"ros__parameters": body}}
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return list(value)
-    if hasattr(value, "item"):
-        return value.item()
-    return value
-
 
 __all__ = [
     "GRAPH_PARAMETERS", "GRAPH_SECTION", "NUM_SHARDS", "SECTIONS", "declarations",
-    "declare_node_parameter", "declare_sections", "resolve_section", "resolve_sections",
+    "declare_node_parameter", "declare_sections", "qualified", "resolve_section", "resolve_sections",
     "ros_parameter_file", "unwrap_ros_parameters",
 ]

@@ -26,6 +26,7 @@ import signal
 import sys
 import time
 import traceback
+from contextlib import contextmanager
 from typing import Any, Callable, Iterable, Sequence
 
 from rclpy.executors import SingleThreadedExecutor
@@ -73,6 +74,7 @@ class GraphNode(Node):
         self.executor_.add_node(self)
         self.timeout_s = 60.0
         self.dropped = 0
+        self.seconds: dict[str, float] = {"wait": 0.0}    # wall time per activity (see timings())
 
     # -- waiting -------------------------------------------------------
     def spin_once(self, timeout: float = _POLL_S) -> None:
@@ -81,17 +83,40 @@ class GraphNode(Node):
         if self.stop:
             raise Interrupted
 
-    def spin_until(self, ready: Callable[[], bool], what: str, timeout: float | None = None) -> float:
-        """Spin until ``ready()``; :class:`GraphError` naming ``what`` after ``timeout`` s (graph.timeout_s)."""
+    def spin_until(self, ready: Callable[[], bool], what: str | Callable[[], str],
+                   timeout: float | None = None) -> float:
+        """Spin until ``ready()``; :class:`GraphError` naming ``what`` after ``timeout`` s (graph.timeout_s).
+
+        ``what`` may be a function, called at the timeout (to say what is still missing then).
+        """
         limit = self.timeout_s if timeout is None else timeout
         start = time.monotonic()
         deadline = start + limit
         while not ready():
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise GraphError(f"timed out after {limit:g} s (graph.timeout_s) waiting for {what}")
+                text = what() if callable(what) else what
+                raise GraphError(f"timed out after {limit:g} s (graph.timeout_s) waiting for {text}")
             self.spin_once(min(_POLL_S, remaining))
-        return time.monotonic() - start
+        waited = time.monotonic() - start
+        self.seconds["wait"] += waited
+        return waited
+
+    @contextmanager
+    def timed(self, activity: str):
+        """Add the wall time of the block to ``seconds[activity]`` (where a node's time goes)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[activity] = self.seconds.get(activity, 0.0) + time.perf_counter() - start
+
+    def reset_timings(self) -> None:
+        self.seconds = {name: 0.0 for name in self.seconds}
+
+    def timings(self) -> str:
+        """``activity s, ...`` for the node's closing log line (read by bench/graph.py)."""
+        return "time: " + ", ".join(f"{name} {value:.2f} s" for name, value in self.seconds.items())
 
     def spin_for(self, seconds: float) -> None:
         """Keep serving callbacks for ``seconds`` (e.g. to collect stragglers at the end)."""
@@ -130,6 +155,26 @@ class GraphNode(Node):
 
     def close(self) -> None:
         """Release what the node holds (subclasses extend)."""
+
+
+def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
+              args: Sequence[str] | None = None) -> int:
+    """A node executable's ``main``: ``--help`` (usage, no ROS started), else :func:`run_node`.
+
+    Only ``--help`` is a command-line option; everything else is a ROS argument
+    (``--ros-args --params-file FILE -p name:=value -r __node:=name``).
+    """
+    import argparse
+
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(
+        prog=program, description=doc.strip().split("\n\n")[0],
+        epilog="ROS arguments: --ros-args --params-file FILE [-p name:=value] [-r __node:=name]; "
+               "parameters and protocol: docs/protocol.md")
+    parser.parse_args(remove_ros_args(argv)[1:])
+    return run_node(program, factory, argv)
 
 
 def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[str] | None = None) -> int:
@@ -178,5 +223,5 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     return status
 
 
-__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "Interrupted", "StopFlag",
-           "GraphNode", "run_node"]
+__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "GraphNode", "Interrupted",
+           "StopFlag", "node_main", "run_node"]

@@ -41,7 +41,7 @@ from .graph_io import (Rejected, control_from_message, control_observation_recor
                        lockstep_qos, q_from_message, q_qos, sample_request_record,
                        samples_from_message, shard_status_record, state_changes_message_record)
 from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, run_node
+from .runner import GraphNode, StopFlag, node_main
 
 NODE_NAME = "swimmer"
 SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
@@ -193,33 +193,42 @@ class Swimmer(GraphNode):
         shard = self.shard
         while True:
             n = self.step
-            if self.states_interval and n % self.states_interval == 0:
-                self.states_publisher.publish(fill(self._msg["states"](),
-                                                   swimmer_states_record(shard, n, self.time)))
-            self.request_publisher.publish(fill(self._msg["request"](), sample_request_record(
-                n, self.time, self.shard_id, shard.sample_positions())))
+            if n == 1:
+                self.reset_timings()             # the closing line covers iterations 1 ... end
+            with self.timed("publish"):
+                if self.states_interval and n % self.states_interval == 0:
+                    self.states_publisher.publish(fill(self._msg["states"](),
+                                                       swimmer_states_record(shard, n, self.time)))
+                self.request_publisher.publish(fill(self._msg["request"](), sample_request_record(
+                    n, self.time, self.shard_id, shard.sample_positions())))
             version = self.q_base + n
             self.spin_until(lambda: self.samples is not None and version in self.q_versions,
-                            f"FlowSamples(step {n}) from the flow solver and QMatrix(version {version}) "
-                            "from the learner")
+                            lambda: " and ".join(
+                                ([] if self.samples is not None else [f"FlowSamples(step {n}) from the flow solver"])
+                                + ([] if version in self.q_versions else
+                                   [f"QMatrix(version {version}) from the learner"])))
             msg = self.samples
             time, dt, final = float(msg.time), float(msg.dt), bool(msg.final)
             samples = np.frombuffer(msg.values, dtype=np.float64).reshape(-1, self.num_fields)
             q = self.q_versions.pop(version) if self.controller == "adversarial_q" else None
             for old in [v for v in self.q_versions if v <= version]:
                 del self.q_versions[old]
-            result = shard.sense(samples, n, time, dt, q)
+            with self.timed("sense"):
+                result = shard.sense(samples, n, time, dt, q)
             arrivals = result.arrivals
-            self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_message_record(
-                result.state_changes, time, self.shard_id, len(arrivals), final)))
-            if len(arrivals):
-                self.arrivals_publisher.publish(fill(self._msg["arrivals"](),
-                                                     arrivals_record(arrivals, n, time, self.shard_id)))
+            with self.timed("publish"):
+                self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_message_record(
+                    result.state_changes, time, self.shard_id, len(arrivals), final)))
+                if len(arrivals):
+                    self.arrivals_publisher.publish(fill(self._msg["arrivals"](),
+                                                         arrivals_record(arrivals, n, time, self.shard_id)))
             self.reported_changes += len(result.state_changes)
             self.reported_arrivals += len(arrivals)
             if self.external:
-                self._external_control(result, n)
-            shard.advance(dt)
+                with self.timed("control"):
+                    self._external_control(result, n)
+            with self.timed("advance"):
+                shard.advance(dt)
             self.samples = None
             self.time = time + dt                      # t_{n+1}, as the flow computes it
             if final or (n + 1) % self.status_interval == 0:
@@ -228,7 +237,8 @@ class Swimmer(GraphNode):
                 break
             self.step = n + 1
         self.get_logger().info(f"done: {self.step + 1} steps, {self.reported_arrivals} arrivals, "
-                               f"{self.dropped} message(s) dropped, {self.control_timeouts} control timeout(s)")
+                               f"{self.dropped} message(s) dropped, {self.control_timeouts} control timeout(s); "
+                               f"{self.timings()}")
         self.wait_all_acked([self.changes_publisher, self.arrivals_publisher, self.status_publisher,
                              self.states_publisher])
 
@@ -269,10 +279,10 @@ class Swimmer(GraphNode):
             self.reported_arrivals, self.dropped)))
 
 
-def main(args: Sequence[str] | None = None) -> None:
-    """Entry point of the ``swimmer`` executable."""
-    sys.exit(run_node(NODE_NAME, Swimmer, args))
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``swimmer`` executable; returns the exit status (docs/protocol.md)."""
+    return node_main(NODE_NAME, __doc__, Swimmer, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,0 +1,49 @@
+# The paper's figure ⟨T⟩/τ_Ω against Ṽ_s at the paper's resolution and
+# population: 256² (ν = 0.002, α = 0.05), 10,000 smart swimmers and 10,000
+# naive ones, the paper's learning table, 3 seeds.
+#
+#   python -m turbswim_ros.cli.sweep run config/sweep_paper.yaml
+#
+# Cost per point, measured on this 2-core machine while it was shared (load
+# ≈ 4-5): one point of 40 τ_Ω (Ṽ_s = 1, B̃ = 0.5) took 69 s of wall time in
+# one process, i.e. ≈ 1.7 s per τ_Ω at 256² with 10,000 + 10,000 swimmers and
+# δt from the CFL condition (≈ 0.006 ≈ τ_Ω/76; ≈ 21 ms per iteration when the
+# machine is quiet). A point below (1,000 τ_Ω) therefore costs ≈ 29 minutes and
+# ≈ 150 MB of MCAP log; the 36 points ≈ 9 hours with 2 processes on 2 free cores.
+# The paper's own δt = 5·10⁻⁴ (flow.dt_max: 0.0005) would cost ≈ 12× more.
+sweep:
+  name: paper
+  output: runs/sweeps
+  runner: engine
+  processes: 2
+  swim_speed_ratios: [0.5, 1.0, 1.5, 2.0]
+  reorientation_ratios: [0.25, 0.5, 2.0]
+  seeds: [1, 2, 3]
+  training_tau: 600.0
+  measurement_tau: 400.0
+  n: 256
+  num_swimmers: 10000
+  cache_dir: cache
+  diagnostics_interval: 5000
+  swimmer_state_interval: 20000
+  inset_swim_speed_ratio: 1.0
+  inset_reorientation_ratio: 0.5
+base:
+  run:
+    flow_state: auto
+    spinup_time: 40.0
+    spinup_average: 20.0
+  flow:
+    dimension: 2
+    nu: 0.002
+    alpha: 0.05
+  swimmers:
+    controller: adversarial_q
+  states:
+    omega0_ratio: 1.0
+  learning:
+    learning_rate: 0.01
+    discount: 0.99
+    epsilon: 0.001
+    update_rule: one_random
+    q_initial: 0.0

@@ -1,0 +1,101 @@
+"""``sweep``: run a grid of training runs (Ṽ_s × B̃ × seeds) and aggregate them into the paper's figure.
+
+    python -m turbswim_ros.cli.sweep run config/sweep_quick.yaml [--processes 2] [--no-aggregate]
+    python -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml | runs/sweeps/quick [--out DIR]
+    python -m turbswim_ros.cli.sweep list config/sweep_quick.yaml
+
+``run`` starts every point not yet completed (resumable: Ctrl-C stops the
+running points, which are redone next time; completed ones are kept), shows
+points done, running and the estimated time left, and aggregates at the end.
+``aggregate`` writes ``table.md``, ``table.csv``, ``points.csv``,
+``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``).
+``list`` prints the points and whether each is done. (``point FOLDER`` is the
+per-point process the runner starts.)
+
+Exit status: 0 done, 1 a point failed, 2 invalid sweep file, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from ..core.params import ParameterError
+
+
+def _inset(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    vs, _, b = text.partition(",")
+    try:
+        return float(vs), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--inset expects VS,B (e.g. 1.0,0.5), got {text!r}") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="sweep", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run the points of a sweep file (resumable)")
+    run.add_argument("file", help="sweep YAML file")
+    run.add_argument("--processes", type=int, default=None, help="points at once (default: sweep.processes)")
+    run.add_argument("--no-aggregate", action="store_true", help="do not aggregate when all points are done")
+    run.add_argument("--report-every", type=float, default=10.0, help="seconds between progress lines")
+    agg = commands.add_parser("aggregate", help="tables and figure from a sweep file or sweep folder")
+    agg.add_argument("target", help="sweep YAML file or sweep folder")
+    agg.add_argument("--out", default=None, help="output folder (default: the sweep folder)")
+    agg.add_argument("--inset", type=_inset, default=None, metavar="VS,B",
+                     help="point whose P^>(T) is the inset (default: from the sweep file)")
+    agg.add_argument("--no-figures", action="store_true")
+    lst = commands.add_parser("list", help="the points of a sweep file and whether each is done")
+    lst.add_argument("file")
+    point = commands.add_parser("point", help=argparse.SUPPRESS)
+    point.add_argument("folder")
+    args = parser.parse_args(argv)
+
+    if args.command == "point":
+        from ..sweep.runner import run_point
+
+        return run_point(args.folder)
+    from ..sweep.grid import read_sweep_file
+
+    try:
+        if args.command == "aggregate":
+            from ..sweep.aggregate import aggregate
+
+            result = aggregate(args.target, args.out, figures=not args.no_figures, inset=args.inset)
+            print(Path(result.files["table_md"]).read_text(encoding="utf-8"))
+            for name, path in result.files.items():
+                print(f"{name}: {path}")
+            return 0
+        sweep = read_sweep_file(args.file)
+    except (ParameterError, FileNotFoundError) as exc:
+        print(f"sweep: {exc}", file=sys.stderr)
+        return 2
+    from ..sweep.runner import SweepRunner, is_complete
+
+    if args.command == "list":
+        for p in sweep.points:
+            done = is_complete(sweep.point_folder(p), sweep.point_meta(p)["config_hash"])
+            print(f"{'done   ' if done else 'pending'} {p.name}")
+        return 0
+    runner = SweepRunner(sweep, processes=args.processes, report_every_s=args.report_every,
+                         source_text=Path(args.file).read_text(encoding="utf-8"))
+    try:
+        result = runner.run()
+    except RuntimeError as exc:
+        print(f"sweep: {exc}", file=sys.stderr)
+        return 2
+    if result.status == 0 and not args.no_aggregate:
+        from ..sweep.aggregate import aggregate
+
+        made = aggregate(args.file)
+        print(f"sweep: aggregated into {made.files['table_md']}", file=sys.stderr)
+    return result.status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

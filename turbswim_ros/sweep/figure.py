@@ -1,0 +1,157 @@
+"""The paper's figure of ⟨T⟩ against Ṽ_s (fig. "T_VS_Vs"), drawn from an aggregated sweep.
+
+Panel (a), as in the paper: ⟨T⟩/τ_Ω against Ṽ_s, one colour per B̃,
+adversarial Q-learning (smart) as solid lines with filled markers, the
+naive strategy as dotted lines with open markers. Error bars: the standard
+error of the seed means (thick, capped); the within-run 95 % half-width
+combined over seeds (thin, lighter) is drawn beside it, so a reader sees
+whether the seed-to-seed spread or the finite number of arrivals dominates.
+The inset is P^>(T) of one point (all its seeds' measurement-window
+arrivals pooled), log-linear, smart solid and naive dotted, as the paper's
+inset showing the exponential tail.
+
+Panel (b), which the paper does not have, makes the comparison explicit:
+the per-seed ratio ⟨T⟩_smart/⟨T⟩_naive (small dots) and its mean with the
+Student-t 95 % interval over seeds, against 1.
+
+matplotlib is imported lazily, with a bare :class:`~matplotlib.figure.Figure`
+on the Agg canvas (no pyplot, no global state), the report's style and the
+Okabe–Ito palette.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .aggregate import GroupRow
+
+B_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+
+
+def _finite(values: Sequence[float]) -> np.ndarray:
+    return np.array([v if v is not None and math.isfinite(v) else np.nan for v in values], dtype=np.float64)
+
+
+def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, path: str | Path, *,
+                 title: str = "") -> Path:
+    """Draw the figure (module docstring) into ``path`` (PNG) and return it."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..core.statistics import ccdf
+    from ..report.figures import STYLE
+
+    path = Path(path)
+    b_values = sorted({g.reorientation_ratio for g in groups})
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(11.0, 4.6))
+        FigureCanvasAgg(fig)
+        ax, ax_ratio = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.6, 1.0]})
+        offsets = np.linspace(-0.012, 0.012, max(1, len(b_values)))
+        for k, b in enumerate(b_values):
+            colour = B_COLOURS[k % len(B_COLOURS)]
+            rows = sorted((g for g in groups if g.reorientation_ratio == b), key=lambda g: g.swim_speed_ratio)
+            vs = np.array([g.swim_speed_ratio for g in rows])
+            span = (vs.max() - vs.min()) if vs.size > 1 else 1.0
+            for name, style, marker, face, shift in (("smart", "-", "o", colour, -1), ("naive", ":", "s", "white", 1)):
+                mean = _finite([getattr(g, f"{name}_T") for g in rows])
+                se = _finite([getattr(g, f"{name}_T_se") for g in rows])
+                within = _finite([getattr(g, f"{name}_T_within") for g in rows])
+                x = vs + shift * 0.006 * span + offsets[k] * span
+                label = f"B̃ = {b:g}, {'adversarial Q (smart)' if name == 'smart' else 'naive'}"
+                ax.plot(x, mean, style, color=colour, marker=marker, markerfacecolor=face,
+                        markeredgecolor=colour, label=label, zorder=3)
+                if np.any(np.isfinite(se)):
+                    ax.errorbar(x, mean, yerr=se, fmt="none", ecolor=colour, elinewidth=1.8, capsize=4,
+                                zorder=2)
+                if np.any(np.isfinite(within)):
+                    ax.errorbar(x + 0.004 * span, mean, yerr=within, fmt="none", ecolor=colour, alpha=0.45,
+                                elinewidth=0.9, capsize=2, zorder=1)
+            ratio = _finite([g.ratio for g in rows])
+            low = _finite([g.ratio_ci_low for g in rows])
+            high = _finite([g.ratio_ci_high for g in rows])
+            x = vs + offsets[k] * span
+            ax_ratio.plot(x, ratio, "-", color=colour, marker="o", label=f"B̃ = {b:g}", zorder=3)
+            ok = np.isfinite(low) & np.isfinite(high)
+            if ok.any():
+                ax_ratio.errorbar(x[ok], ratio[ok], yerr=[ratio[ok] - low[ok], high[ok] - ratio[ok]],
+                                  fmt="none", ecolor=colour, capsize=4, zorder=2)
+            for xi, g in zip(x, rows):
+                seeds = _finite(g.seed_ratios)
+                ax_ratio.plot(np.full(seeds.size, xi), seeds, ".", color=colour, alpha=0.4, markersize=4)
+        ax.set_xlabel(r"$\tilde V_s = V_s/u_{rms}$")
+        ax.set_ylabel(r"$\langle T\rangle/\tau_\Omega$")
+        ax.set_title("(a) mean arrival time: smart (solid) vs naive (dotted)")
+        ax.legend(loc="lower left", fontsize=7.5, ncol=1)
+        ax_ratio.axhline(1.0, color="black", linewidth=1.0, linestyle="--")
+        ax_ratio.set_xlabel(r"$\tilde V_s$")
+        ax_ratio.set_ylabel(r"$\langle T\rangle_{smart}/\langle T\rangle_{naive}$")
+        ax_ratio.set_title("(b) ratio: seeds (dots), mean ± 95 % over seeds")
+        ax_ratio.legend(loc="best", fontsize=8)
+        if inset is not None and (inset["smart"].size or inset["naive"].size):
+            box = ax.inset_axes([0.60, 0.56, 0.38, 0.40])
+            for name, style, colour in (("smart", "-", "#0072B2"), ("naive", ":", "#D55E00")):
+                T = inset[name]
+                if T.size:
+                    t_sorted, p = ccdf(T)
+                    box.semilogy(t_sorted, p, style, color=colour, linewidth=1.4, label=name)
+            box.set_xlabel(r"$T/\tau_\Omega$", fontsize=7)
+            box.set_ylabel(r"$P^>(T)$", fontsize=7)
+            box.tick_params(labelsize=6)
+            box.set_title(f"Ṽ_s = {inset['swim_speed_ratio']:g}, B̃ = {inset['reorientation_ratio']:g} "
+                          f"(seeds {' '.join(map(str, inset['seeds']))})", fontsize=7)
+            box.legend(fontsize=6, loc="upper right")
+        if title:
+            fig.suptitle(title, fontsize=11)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
+    return path
+
+
+def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "") -> Path:
+    """⟨T|t,Δ⟩/τ_Ω over training time, one panel per seed: smart solid, naive dotted.
+
+    The paper's fig. "Learning statistics" (a) for every seed of one point,
+    with the start of the measurement window (grey band) and the time the
+    control map last changed (dashed line), so that seed-to-seed differences
+    in when learning happened are visible.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..report.figures import NAIVE_COLOUR, SMART_COLOUR, STYLE
+
+    path = Path(path)
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(3.6 * len(curves) + 0.6, 3.4))
+        FigureCanvasAgg(fig)
+        axes = np.atleast_1d(fig.subplots(1, len(curves), sharey=True))
+        for ax, c in zip(axes, curves):
+            ax.plot(c["t"], c["smart"], "-", color=SMART_COLOUR, label="smart (adversarial Q)")
+            ax.plot(c["t"], c["naive"], ":", color=NAIVE_COLOUR, label="naive")
+            ax.axvspan(c["window_from"], c["t"][-1] if len(c["t"]) else c["window_from"], color="0.9", zorder=0)
+            settled = c.get("settled")
+            if settled is not None and math.isfinite(settled):
+                ax.axvline(max(settled, 0.0), color="black", linestyle="--", linewidth=0.9,
+                           label="control map last changed")
+            ax.set_title(f"seed {c['seed']}: map {c.get('control_map', '')}", fontsize=9)
+            ax.set_xlabel(r"$t/\tau_\Omega$")
+        axes[0].set_ylabel(r"$\langle T|t,\Delta=10\tau_\Omega\rangle/\tau_\Omega$")
+        axes[0].legend(fontsize=7, loc="lower right")
+        if title:
+            fig.suptitle(title + " (grey: measurement window)", fontsize=10)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
+    return path
+
+
+__all__ = ["learning_figure", "sweep_figure"]
