@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from turbswim_ros import topics
+
 from turbswim_ros.cli.report import main as report_main
 from turbswim_ros.core.engine import Engine
 from turbswim_ros.core.statistics import MASTER, NAIVE, mean_with_confidence
@@ -183,9 +185,13 @@ def test_a_corrupted_chunk_is_skipped_and_the_rest_reported(recorded, tmp_path, 
     from mcap.reader import make_reader
 
     with open(recorded["path"], "rb") as handle:
-        chunks = sorted(make_reader(handle).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        summary = make_reader(handle).get_summary()
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert len(chunks) > 6, "the test log must have several chunks"
-    victim = chunks[len(chunks) // 2]
+    arrivals = {cid for cid, ch in summary.channels.items() if ch.topic == topics.ARRIVALS}
+    with_arrivals = [c for c in chunks if arrivals & set(c.message_index_offsets)]
+    assert len(with_arrivals) > 2, "the test log must spread arrivals over several chunks"
+    victim = with_arrivals[len(with_arrivals) // 2]
     data = bytearray(recorded["path"].read_bytes())
     middle = victim.chunk_start_offset + victim.chunk_length // 2
     for k in range(16):

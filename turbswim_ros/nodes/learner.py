@@ -13,6 +13,14 @@ engine's code) and publishes ``QMatrix(v_0 + n + 1)``, which the shards need
 for iteration ``n + 1``. Q is checkpointed every ``graph.checkpoint_interval``
 iterations and at exit (``learner_checkpoint.npz``); ``-p resume:=<checkpoint>``
 restarts from one (Q, version, the arbitration generator's state, history).
+``-p resume:=<run>.mcap [-p resume_time:=<t>]`` restarts from an earlier run's
+MCAP log instead (the learner's ``graph.mcap`` or the engine's ``run.mcap``):
+Q, version and step of the last QMatrix logged at or before simulation time
+``t`` (default: the end of the log; :func:`turbswim_ros.io.q_from_log.q_at_time`).
+A log does not hold the arbitration generator's state, so a learner resumed
+from a log draws its arbitration from ``split_seeds(run.seed)`` like a fresh
+learner (and says so in its log): its Q and version continue the earlier run,
+its sequence of random choices does not (``docs/replay.md``).
 
 Logging. Raw subscriptions (the serialized CDR bytes, never decoded and
 re-encoded) on every topic of the graph go to ``<output_dir>/graph.mcap``
@@ -35,6 +43,7 @@ summary), and a progress line every ``graph.progress_interval`` steps.
 
 from __future__ import annotations
 
+import math
 import os
 import struct
 import sys
@@ -71,8 +80,12 @@ CHECKPOINT_NAME = "learner_checkpoint.npz"
 
 OUTPUT_DIR = Parameter("output_dir", "", "run folder for the MCAP log, checkpoints and summary "
                        "(empty: a new folder run.output/run.name)", kind="str")
-RESUME = Parameter("resume", "", "Q checkpoint (learner_checkpoint.npz of an earlier run) to "
-                   "continue from (empty: a fresh Q)", kind="str")
+RESUME = Parameter("resume", "", "where to continue from: a Q checkpoint (learner_checkpoint.npz of "
+                   "an earlier run) or an earlier run's MCAP log (graph.mcap or run.mcap: its Q at "
+                   "resume_time) (empty: a fresh Q)", kind="str")
+RESUME_TIME = Parameter("resume_time", math.inf, "with resume:=<MCAP log>: the recorded simulation "
+                        "time whose Q to continue from (the last QMatrix logged at or before it; "
+                        "inf: the end of the log)", unit="s", low=0.0, allow_inf=True)
 
 
 def cdr_step(data: bytes | memoryview) -> int | None:
@@ -126,6 +139,7 @@ class LearnerNode(GraphNode):
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
         output_dir = declare_node_parameter(self, OUTPUT_DIR)
         resume = declare_node_parameter(self, RESUME)
+        resume_time = declare_node_parameter(self, RESUME_TIME)
         run, graph = self.sections["run"], self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
         self.graph = graph
@@ -133,11 +147,17 @@ class LearnerNode(GraphNode):
         self.state_space = make_state_space(self.dim, **self.sections["states"])
         self.bounds = shard_bounds(self.sections["swimmers"]["num_swimmers"], self.num_shards)
 
-        # Q: fresh with the engine's arbitration stream, or resumed from a checkpoint.
+        # Q: fresh with the engine's arbitration stream, or resumed from a checkpoint or an MCAP log.
         space = self.state_space
-        if resume:
-            if not Path(resume).is_file():
-                raise ParameterError(f"parameter 'resume' = {resume!r} is invalid: no such checkpoint file")
+        if resume and not Path(resume).is_file():
+            raise ParameterError(f"parameter 'resume' = {resume!r} is invalid: no such checkpoint or "
+                                 "MCAP file")
+        if resume_time != math.inf and not (resume and _is_mcap(resume)):
+            raise ParameterError(f"parameter 'resume_time' = {resume_time!r} is invalid: it applies only "
+                                 "with resume:=<an MCAP log>")
+        if resume and _is_mcap(resume):
+            self.learner = self._learner_from_log(resume, resume_time, run["seed"])
+        elif resume:
             self.learner = Learner.restore(resume)
             if self.learner.q.shape != (space.num_states, space.num_actions):
                 raise ParameterError(f"parameter 'resume' = {resume!r} is invalid: its Q is "
@@ -202,11 +222,48 @@ class LearnerNode(GraphNode):
 
         self.parameters_publisher.publish(fill(String(), parameters_record(
             self.get_name(), {**self.sections, "num_shards": self.num_shards,
-                              "output_dir": str(self.folder), "resume": resume})))
+                              "output_dir": str(self.folder), "resume": resume,
+                              "resume_time": resume_time})))
         self.v0 = self.learner.version
         self.initial_q = self._publish_q(0, None, time=0.0, log=False)
         self.get_logger().info(f"Q {space.num_states}×{space.num_actions} version {self.v0}; "
                                f"logging to {self.folder / MCAP_NAME}")
+
+    def _learner_from_log(self, path: str, resume_time: float, seed: int) -> Learner:
+        """A learner holding the Q, version and step logged at ``resume_time`` in an MCAP log.
+
+        The log has no arbitration generator state: it is seeded from the run
+        seed exactly as a fresh learner's (:func:`split_seeds`), which the node
+        logs. The learning parameters are this run's; the history starts at the
+        resumed version (the earlier updates stay in the earlier log).
+        """
+        from ..core.learner import UpdateHistory
+        from ..io.mcap_read import McapError
+        from ..io.q_from_log import q_at_time
+
+        space = self.state_space
+        try:
+            recorded = q_at_time(path, None if math.isinf(resume_time) else resume_time)
+        except McapError as exc:
+            raise ParameterError(f"parameter 'resume' = {path!r} is invalid: {exc}") from None
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'resume_time' = {resume_time!r} is invalid: {exc}") from None
+        if recorded.q.shape != (space.num_states, space.num_actions):
+            raise ParameterError(f"parameter 'resume' = {path!r} is invalid: its Q is {recorded.q.shape}, "
+                                 f"this state space needs {(space.num_states, space.num_actions)}")
+        learner = Learner(space.num_states, space.num_actions, self.given["learning"],
+                          rng=split_seeds(seed)["arbitration"])
+        learner.resume_from(recorded.q, recorded.version)
+        learner.history = UpdateHistory()
+        learner.history.snapshot(recorded.version, recorded.step, recorded.q)
+        log = self.get_logger()
+        log.info(f"resumed from {path} at t = {recorded.time:.9g} s (resume_time {resume_time:g}): Q "
+                 f"version {recorded.version}, step {recorded.step}; {recorded.recovery}")
+        if not recorded.complete:
+            log.warning(f"{path} is damaged: Q taken from its readable part ({recorded.recovery})")
+        log.warning("a log holds no arbitration generator state: arbitration is seeded from "
+                    f"run.seed = {seed} like a fresh learner's, not continued from the earlier run")
+        return learner
 
     # -- subscriptions -----------------------------------------------------------
     def _subscribe(self, topic: str, msg_type: Any, qos: Any, callback: Any) -> None:
@@ -452,6 +509,17 @@ class LearnerNode(GraphNode):
             write_report(folder / MCAP_NAME, folder, figures=False)
         except Exception as exc:               # a summary must never cost the log or the checkpoint
             self.get_logger().error(f"no summary written: {type(exc).__name__}: {exc}")
+
+
+def _is_mcap(path: str) -> bool:
+    """True when ``path`` is a file starting with the MCAP magic bytes (else: a checkpoint)."""
+    from ..io.mcap_read import MAGIC
+
+    try:
+        with open(path, "rb") as handle:
+            return handle.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
 
 
 def _diagnostics_dict(msg: Any) -> dict[str, float]:

@@ -352,10 +352,11 @@ def _assemble(path: str, c: _Collector, report: RecoveryReport, decode_error: st
                   decode_error=decode_error, topic_counts=dict(c.counts))
     start = c.parameters.get(REFERENCE_NODE, {}).get("start_time")
     if c.first_ns is not None:
-        run.start_time = c.first_ns / 1e9
+        # The run starts when the swimmers are released (the reference statistics say when),
+        # not at the first logged message: messages without a header (parameters) carry time 0
+        # and a spun-up flow's clock does not start at 0.
+        run.start_time = float(start) if isinstance(start, (int, float)) else c.first_ns / 1e9
         run.end_time = c.last_ns / 1e9
-        if isinstance(start, (int, float)) and abs(start - run.start_time) < 1e-6:
-            run.start_time = float(start)
     run.clock = np.asarray(c.clock, dtype=np.float64)
     if c.arrivals["swimmer_id"]:
         columns = {name: np.concatenate(parts) for name, parts in c.arrivals.items()}
