@@ -29,13 +29,14 @@ BUILD_STAMP := $(WS)/.turbswim-build.stamp
 BUILD_INPUTS := package.xml CMakeLists.txt tools/build.sh \
 	$(wildcard msg/*.msg) $(wildcard scripts/*)
 
-.PHONY: help setup run test test-slow test-all bench colcon-build clean distclean FORCE
+.PHONY: help setup run test test-slow test-all bench sweep-quick colcon-build clean distclean FORCE
 
 help:
 	@echo "make run        set up if needed, then: python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml"
 	@echo "make test       set up if needed, then run the default (not slow) tests"
 	@echo "make test-slow  run the slow tests only;  make test-all: all tests"
 	@echo "make bench      run every bench/*.py script in turn"
+	@echo "make sweep-quick  run and aggregate the quick Vs x B sweep (config/sweep_quick.yaml, ~30 min)"
 	@echo "make setup      create .venv/, install pinned packages, colcon build in .ws/ (idempotent)"
 	@echo "make clean      remove the colcon workspace .ws/;  make distclean: also .venv/"
 
@@ -78,6 +79,10 @@ test-slow: setup
 
 test-all: setup
 	$(ENV) pytest $(PYTEST_ARGS)
+
+sweep-quick: setup
+	$(ENV) python -P -m turbswim_ros.cli.sweep run config/sweep_quick.yaml
+	$(ENV) python -P -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml
 
 bench: setup
 	@shopt -s nullglob; scripts=(bench/*.py); \

@@ -52,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     agg.add_argument("--no-figures", action="store_true")
     lst = commands.add_parser("list", help="the points of a sweep file and whether each is done")
     lst.add_argument("file")
-    point = commands.add_parser("point", help=argparse.SUPPRESS)
+    point = commands.add_parser("point", help="internal: run one prepared point folder (started by run)")
     point.add_argument("folder")
     args = parser.parse_args(argv)
 
