@@ -56,7 +56,7 @@ def recorded(tmp_path_factory) -> dict:
     folder = tmp_path_factory.mktemp("replay")
     path = folder / "run.mcap"
     engine = Engine({section: dict(values) for section, values in CONFIG.items()})
-    times, q_after, versions = [], [], []
+    times, q_after = [], []
     with EngineRecorder(path, engine, swimmer_state_interval=10, snapshot_interval=50,
                         chunk_size=1 << 14) as recorder:
         for n in range(STEPS):
@@ -64,7 +64,6 @@ def recorded(tmp_path_factory) -> dict:
             recorder.record(record, final=n == STEPS - 1)
             times.append(float(record.time))
             q_after.append(engine.learner.q.copy())
-            versions.append(engine.learner.version)
     return {"path": path, "folder": folder, "engine": engine, "times": np.array(times),
             "q_after": q_after, "history": engine.learner.history.updates()}
 
@@ -160,13 +159,6 @@ def replay(context, tmp_path: Path, subscribed: dict[str, str], parameters: dict
     return listener.received, output
 
 
-def on_the_wire(cdr: bytes) -> bytes:
-    """What a raw subscription receives for published CDR bytes: the RTPS serialized payload is a
-    multiple of 4 bytes, so the middleware appends up to 3 zero bytes (the engine's encoder does not
-    pad; bytes logged from a raw subscription, as the graph's learner logs them, are already padded)."""
-    return cdr + b"\0" * (-len(cdr) % 4)
-
-
 def assert_same_messages(received: dict, expected: dict, what: str) -> None:
     for topic, messages in expected.items():
         got = [data for _, data in received[topic]]
@@ -174,7 +166,7 @@ def assert_same_messages(received: dict, expected: dict, what: str) -> None:
             f"{what}: {topic} carried {len(got)} messages, the log holds {len(messages)}: replay must "
             "republish every recorded message of a chosen topic, once")
         for k, (data, message) in enumerate(zip(got, messages)):
-            assert data == on_the_wire(message.cdr_bytes), (
+            assert data == message.cdr_bytes, (
                 f"{what}: {topic} message {k} differs from the recorded CDR bytes (or comes out of "
                 "order): replay must publish the recorded bytes, in file order")
 
@@ -236,7 +228,7 @@ def test_pacing_follows_recorded_simulation_time(paced):
         f"the replay of {paced['span']:.3f} s of simulation at rate {paced['rate']:.3f} took {elapsed:.3f} s "
         f"of wall time, expected {want:.3f} s ± 25 %: pacing by recorded simulation time broke")
     # uniform, not a burst: the message recorded half-way through the span comes out half-way
-    order = {on_the_wire(m.cdr_bytes): k for k, m in enumerate(paced["ordered"])}
+    order = {m.cdr_bytes: k for k, m in enumerate(paced["ordered"])}
     arrivals = sorted((t, order[data]) for topic in CHOSEN for t, data in paced["received"][topic])
     pace = paced["pace"]
     middle = int(np.searchsorted(pace, pace[0] + (pace[-1] - pace[0]) // 2))

@@ -278,3 +278,15 @@ def test_graph_runner_point_file_is_accepted_by_launch_graph(tmp_path):
                          capture_output=True, text=True, cwd=folder, env=env, timeout=120)
     assert dry.returncode == 0, "launch_graph refused the graph runner's point file:\n" + dry.stdout + dry.stderr
     assert (folder / "graph" / "params.yaml").is_file(), "the graph's run folder must be <point>/graph"
+
+
+def test_a_second_runner_on_the_same_sweep_is_refused(tmp_path):
+    import fcntl
+
+    sweep = load_sweep(tiny_data(tmp_path))
+    sweep.folder.mkdir(parents=True)
+    with open(sweep.folder / ".runner.lock", "a+") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        with pytest.raises(RuntimeError, match="another sweep runner"):
+            SweepRunner(sweep).run()
+    assert not sweep.points_folder.exists(), "a refused runner must not touch the points"

@@ -81,7 +81,10 @@ class CdrEncoder:
 
             encoder = serialize_dynamic(full, schema_text(full))[full]
             self._encoders[full] = encoder
-        return encoder(encodable(record))
+        data = encoder(encodable(record))
+        # DDS sends CDR payloads padded with zeros to a multiple of 4 bytes, and the learner logs
+        # what it receives; padding here makes the engine's logs byte-identical to the graph's.
+        return data + bytes(-len(data) % 4)
 
 
 def resolved_parameters(engine: Any) -> dict[str, dict[str, Any]]:

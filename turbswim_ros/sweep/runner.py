@@ -230,6 +230,13 @@ def _run_graph(folder: Path, meta: Mapping[str, Any], python: str, out: TextIO) 
     return log_path
 
 
+def _marker_wall(folder: Path) -> float:
+    try:
+        return float(json.loads((folder / MARKER).read_text(encoding="utf-8")).get("wall_s", 0.0))
+    except (OSError, ValueError, TypeError):
+        return 0.0
+
+
 # ---------------------------------------------------------------------------- the runner
 @dataclass
 class _Running:
@@ -361,7 +368,23 @@ class SweepRunner:
         (folder / "sweep.yaml").write_text(text, encoding="utf-8")
 
     def run(self) -> SweepResult:
-        """Run every pending point; Ctrl-C/SIGTERM stops the running ones cleanly (status 130)."""
+        """Run every pending point; Ctrl-C/SIGTERM stops the running ones cleanly (status 130).
+
+        Only one runner may work on a sweep folder at a time (an exclusive lock
+        on ``<sweep folder>/.runner.lock``); a second one raises RuntimeError.
+        """
+        self.sweep.folder.mkdir(parents=True, exist_ok=True)
+        with open(self.sweep.folder / ".runner.lock", "a+") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise RuntimeError(f"another sweep runner is working on {self.sweep.folder}") from None
+            try:
+                return self._run()
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+
+    def _run(self) -> SweepResult:
         result = SweepResult()
         started = wallclock.perf_counter()
         done, pending = self.plan()
@@ -379,7 +402,8 @@ class SweepRunner:
             return result
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         running: list[_Running] = []
-        durations: list[float] = []
+        durations = [_marker_wall(self.sweep.point_folder(p)) for p in done]   # resumed: the ETA starts informed
+        durations = [d for d in durations if d > 0]
         try:
             queue = list(pending)
             last_report = 0.0
