@@ -14,6 +14,9 @@
     run:
       seed: 1
       duration: 100.0            # in τ_Ω = 1/ω_rms
+      flow_state: auto           # spun up once (spinup_time, then spinup_average), cached
+      spinup_time: 30.0
+      spinup_average: 15.0
       diagnostics_interval: 200
       output: runs
       name: graph3d
@@ -26,7 +29,7 @@
       dt_max: 0.02
     swimmers:
       num_swimmers: 2000
-      swim_speed_ratio: 1.0
+      swim_speed_ratio: 1.5      # the paper's 3D figure: Ṽ_s = 1.5, B̃ = 0.5
       reorientation_ratio: 0.5
       controller: adversarial_q
     states:
