@@ -82,7 +82,6 @@ test-all: setup
 
 sweep-quick: setup
 	$(ENV) python -P -m turbswim_ros.cli.sweep run config/sweep_quick.yaml
-	$(ENV) python -P -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml
 
 bench: setup
 	@shopt -s nullglob; scripts=(bench/*.py); \
