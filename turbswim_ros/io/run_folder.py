@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import numpy as np
+from .records import plain
 
 
 def make_run_folder(output: str | Path, name: str) -> Path:
@@ -33,8 +33,8 @@ def write_params(folder: Path, sections: Mapping[str, Mapping[str, Any]]) -> Pat
     import yaml
 
     path = folder / "params.yaml"
-    plain = {s: {k: _plain(v) for k, v in values.items()} for s, values in sections.items()}
-    path.write_text(yaml.safe_dump(plain, sort_keys=False), encoding="utf-8")
+    document = {s: {k: plain(v) for k, v in values.items()} for s, values in sections.items()}
+    path.write_text(yaml.safe_dump(document, sort_keys=False), encoding="utf-8")
     return path
 
 
@@ -45,23 +45,10 @@ def write_table(path: Path, rows: Iterable[Mapping[str, Any]]) -> Path:
         if rows:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
             writer.writeheader()
-            writer.writerows({k: _plain(v) for k, v in r.items()} for r in rows)
+            writer.writerows({k: plain(v) for k, v in r.items()} for r in rows)
     return path
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> Path:
-    path.write_text(json.dumps(_plain(data), indent=2) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(plain(data), indent=2) + "\n", encoding="utf-8")
     return path
-
-
-def _plain(value: Any) -> Any:
-    """numpy scalars/arrays to plain Python for YAML/JSON."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
