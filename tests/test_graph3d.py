@@ -36,7 +36,8 @@ def sections() -> dict[str, dict]:
     document = yaml.safe_load((REPO / "config" / "graph3d.yaml").read_text(encoding="utf-8"))
     body = document["/**"]["ros__parameters"]
     out = {name: dict(body[name]) for name in ("run", "flow", "swimmers", "states", "learning")}
-    out["run"].update({"seed": SEED, "duration": 1000.0, "diagnostics_interval": 50})
+    # the test problem starts from the initial condition, not from the config's spun-up flow
+    out["run"].update({"seed": SEED, "duration": 1000.0, "diagnostics_interval": 50, "flow_state": ""})
     for key in ("output", "name"):
         out["run"].pop(key, None)
     out["flow"].update({"dimension": 3, "n": 32, "nu": 0.01})
