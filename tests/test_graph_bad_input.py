@@ -289,12 +289,15 @@ def test_a_graph_missing_a_shard_times_out_with_clear_errors(ros_built, spawn_bu
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": body}}), encoding="utf-8")
     lib = ros_built / "lib" / "turbswim_ros"
     ros = ["--ros-args", "--params-file", str(path)]
-    nodes = {   # shard 1 never starts
-        "flow_solver": ([str(lib / "flow_solver"), *ros], "SampleRequest(step 0) from every shard (missing [1])"),
+    # shard 1 never starts; what each node names as missing. Under load shard 0 may itself not have
+    # reached the flow solver within the timeout, so the flow solver may name [0, 1] (never [0]).
+    nodes = {
+        "flow_solver": ([str(lib / "flow_solver"), *ros],
+                        r"SampleRequest\(step 0\) from every shard \(missing \[(0, )?1\]\)"),
         "swimmer_0": ([str(lib / "swimmer"), *ros, "-r", "__node:=swimmer_0", "-p", "shard_id:=0"],
-                      "waiting for FlowSamples(step 0) from the flow solver\n"),
+                      r"waiting for FlowSamples\(step 0\) from the flow solver\n"),
         "learner": ([str(lib / "learner"), *ros, "-p", f"output_dir:={tmp_path / 'out'}"],
-                    "StateChanges(step 0) from every shard (missing [0, 1])"),
+                    r"StateChanges\(step 0\) from every shard \(missing \[0, 1\]\)"),
     }
     started = {name: spawn_built(command) for name, (command, _) in nodes.items()}
     for name, process in started.items():
@@ -305,7 +308,7 @@ def test_a_graph_missing_a_shard_times_out_with_clear_errors(ros_built, spawn_bu
             pytest.fail(f"{name} waited forever for a shard that never came", pytrace=False)
         expected = nodes[name][1]
         assert process.returncode == 1, f"{name}: exit {process.returncode}, expected 1 (timeout)\n{err}"
-        assert "timed out after 12 s (graph.timeout_s)" in err and expected in err, (
+        assert "timed out after 12 s (graph.timeout_s)" in err and re.search(expected, err), (
             f"{name} must say how long it waited and for what ({expected}):\n{err}")
     assert (tmp_path / "out" / "graph.mcap").is_file(), "the learner must leave its log when it gives up"
 
