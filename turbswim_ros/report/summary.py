@@ -32,14 +32,14 @@ FLOW_KEYS = ("u_rms", "omega_rms", "tau_omega", "reynolds_lambda", "taylor_micro
              "energy", "enstrophy", "injection_rate", "dt")
 
 
-def _finite(value: Any) -> Any:
+def finite_json(value: Any) -> Any:
     """NaN/inf as ``None`` (strict JSON), recursively."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
+        return {k: finite_json(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_finite(v) for v in value]
+        return [finite_json(v) for v in value]
     return value
 
 
@@ -139,7 +139,7 @@ def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) ->
         summary["figures"] = {name: Path(p).name for name, p in figures.made.items()}
         summary["figures_skipped"] = dict(figures.skipped)
         summary["figure_notes"] = plain({k: v for k, v in figures.notes.items() if k != "arrival_time_distribution"})
-    return _finite(plain(summary))
+    return finite_json(plain(summary))
 
 
 def _cell(text: Any) -> str:

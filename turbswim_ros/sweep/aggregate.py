@@ -36,6 +36,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from scipy import stats as scipy_stats
 
+from ..report.summary import finite_json
 from .grid import DEFAULT_VARIANT, Sweep, read_sweep_file
 from .runner import MARKER, META_FILE
 
@@ -358,16 +359,6 @@ def table_markdown(groups: Sequence[GroupRow], rows: Sequence[PointRow], missing
     return "\n".join(lines) + "\n"
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
-    return value
-
-
 @dataclass
 class Aggregate:
     """What :func:`aggregate` read and wrote."""
@@ -442,7 +433,7 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
                "groups": [asdict(g) for g in groups], "rows": [asdict(r) for r in rows],
                "files": {k: str(v) for k, v in files.items()}}
     js = out / "aggregate.json"
-    js.write_text(json.dumps(_plain(summary), indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+    js.write_text(json.dumps(finite_json(summary), indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
     files["aggregate_json"] = js
     return Aggregate(rows, groups, missing, files)
 
