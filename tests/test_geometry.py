@@ -87,3 +87,15 @@ def test_kernels_give_the_numpy_formulas_bitwise_and_do_not_depend_on_the_batch(
                 "torus distances must not depend on the batch"
             assert np.array_equal(geometry.unit(b[lo:hi] - a[lo:hi]), units[lo:hi]), \
                 "unit vectors must not depend on the batch"
+
+
+def test_branch_free_minimum_image_picks_exactly_d_or_d_plus_minus_l():
+    """Law: for |d| < L the image is one of d, d − L, d + L bitwise, in [−L/2, L/2)."""
+    length = 2.0 * np.pi
+    rng = np.random.default_rng(5)
+    a, b = rng.uniform(0.0, length, (20_000, 2)), rng.uniform(0.0, length, (20_000, 2))
+    d = b - a
+    expected = np.where(d >= length / 2, d - length, np.where(d < -length / 2, d + length, d))
+    got = geometry.torus_separation(a, b, length)
+    assert np.array_equal(got, expected)
+    assert np.all((got >= -length / 2) & (got < length / 2))

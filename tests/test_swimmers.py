@@ -351,3 +351,25 @@ def test_half_angle_orientation_is_the_composition_of_the_exact_flows_2d():
     got = swimmers.advance_orientation(p, o, w, dt, b)
     np.testing.assert_allclose(got, composed, rtol=0, atol=2e-15,
                                err_msg="the half-angle form must be the same Strang step A R A")
+
+
+def test_small_angle_cos_sin_is_the_library_pair_to_round_off():
+    """The series of :func:`swimmers.cos_sin` (|a| < 1/8) and the library branch both give cos, sin.
+
+    Law: the truncated Taylor series is exact to float64 round-off below
+    SMALL_ANGLE (a wrong coefficient or a missing term shows up as ≥ 1e-12).
+    """
+    import numba
+
+    @numba.njit
+    def pairs(angles, c, s):
+        for i in range(angles.size):
+            c[i], s[i] = swimmers.cos_sin(angles[i])
+
+    angles = np.concatenate([np.linspace(-0.2, 0.2, 400_001), [0.0, -0.0, 1e-300, 3.0, -7.5],
+                             np.nextafter(swimmers.SMALL_ANGLE, 0.0) * np.array([1.0, -1.0])])
+    c, s = np.empty_like(angles), np.empty_like(angles)
+    pairs(angles, c, s)
+    assert np.max(np.abs(c - np.cos(angles))) <= 2.3e-16
+    assert np.max(np.abs(s - np.sin(angles)) / np.maximum(np.abs(angles), 1e-300)) <= 4.5e-16
+    assert s[np.flatnonzero(angles == 0.0)].tolist() == [0.0, 0.0] and c[angles == 0.0].tolist() == [1.0, 1.0]

@@ -64,11 +64,16 @@ def minimum_image_one(d: float, length: float) -> float:
     ``d − L·floor(d/L + 1/2)``, corrected where round-off lands a hair outside
     the half-open interval. For ``|d| < L`` (any two points of the box) that
     is ``d``, ``d − L`` or ``d + L`` exactly as written, so this common case
-    is decided by comparisons alone (same numbers, no division).
+    is decided by comparisons alone (same numbers, no division), and written
+    without branches: ``d − L·[d ≥ L/2] + L·[d < −L/2]`` (a bracket is 1.0 or
+    0.0, so the result is bitwise one of the three). Which image is nearest
+    is random from swimmer to swimmer, so a branch here is mispredicted about
+    half the time; the branch-free form made the swimmers' sense pass ≈ 3×
+    faster (``docs/swimmers.md``, performance).
     """
     half = 0.5 * length
-    if -length < d < length:
-        return d - length if d >= half else (d + length if d < -half else d)
+    if -length < d < length:  # taken for every pair of points in the box: well predicted
+        return (d - length * (d >= half)) + length * (d < -half)
     image = d - length * np.floor(d / length + 0.5)
     if image >= half:
         image -= length
@@ -78,20 +83,22 @@ def minimum_image_one(d: float, length: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
-def separation_one(a: np.ndarray, b: np.ndarray, i: int, length: float) -> tuple[float, float, float, float]:
+def separation_one(a: np.ndarray, b: np.ndarray, i: int, length: float,
+                   dims: tuple) -> tuple[float, float, float, float]:
     """Minimum-image vector from ``a[i]`` to ``b[i]`` and its norm: ``(d₀, d₁, d₂, |d|)``.
 
-    Rows of 2 or 3 components (``d₂ = 0`` in 2D); the result is returned as
-    scalars so the kernels that inline it keep everything in registers.
+    Rows of 2 or 3 components by ``dims`` (:func:`dimension_tag`; ``d₂ = 0``
+    in 2D); the result is returned as scalars so the kernels that inline it
+    keep everything in registers. The dimension is a compile-time constant:
+    a run-time test on ``a.shape[1]`` here kept LLVM from turning the
+    branch-free :func:`minimum_image_one` into selects (measured 7× slower).
     """
     d0 = minimum_image_one(b[i, 0] - a[i, 0], length)
     d1 = minimum_image_one(b[i, 1] - a[i, 1], length)
-    norm2 = d0 * d0 + d1 * d1
-    d2 = 0.0
-    if a.shape[1] == 3:
-        d2 = minimum_image_one(b[i, 2] - a[i, 2], length)
-        norm2 += d2 * d2
-    return d0, d1, d2, math.sqrt(norm2)
+    if len(dims) == 2:
+        return d0, d1, 0.0, math.sqrt(d0 * d0 + d1 * d1)
+    d2 = minimum_image_one(b[i, 2] - a[i, 2], length)
+    return d0, d1, d2, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 @numba.njit(cache=True)
@@ -108,13 +115,12 @@ def _minimum_image_kernel(d: np.ndarray, length: float, out: np.ndarray) -> None
 
 @numba.njit(cache=True)
 def _separation_kernel(a: np.ndarray, b: np.ndarray, length: float, separation: np.ndarray,
-                       distance: np.ndarray) -> None:
-    dim = a.shape[1]
+                       distance: np.ndarray, dims: tuple) -> None:
     for i in range(a.shape[0]):
-        d0, d1, d2, distance[i] = separation_one(a, b, i, length)
+        d0, d1, d2, distance[i] = separation_one(a, b, i, length, dims)
         separation[i, 0] = d0
         separation[i, 1] = d1
-        if dim == 3:
+        if len(dims) == 3:
             separation[i, 2] = d2
 
 
@@ -166,7 +172,7 @@ def _separation(a: np.ndarray, b: np.ndarray, length: float) -> tuple[np.ndarray
     ra, rb = _rows(a), _rows(b)
     separation = np.empty(ra.shape)
     distance = np.empty(ra.shape[0])
-    _separation_kernel(ra, rb, float(length), separation, distance)
+    _separation_kernel(ra, rb, float(length), separation, distance, dimension_tag(ra.shape[1]))
     return separation, distance, shape
 
 

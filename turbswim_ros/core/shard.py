@@ -107,12 +107,13 @@ class SenseResult:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.ndarray, i: int) -> None:
+def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.ndarray, i: int,
+                     dims: tuple) -> None:
     """``T̂ = d/|d|`` into ``out[i]``; a zero separation stays zero (as :func:`.geometry.unit`)."""
-    inverse = 1.0 / distance if distance > 0.0 else 1.0
+    inverse = 1.0 / (distance + 1.0 * (distance == 0.0))  # branch-free: 1/1 where d = 0
     out[i, 0] = d0 * inverse
     out[i, 1] = d1 * inverse
-    if out.shape[1] == 3:
+    if len(dims) == 3:
         out[i, 2] = d2 * inverse
 
 
@@ -141,8 +142,8 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
     naive swimmer: T̂ (its ô) and the arrival test. Each swimmer's numbers
     depend on its own row only.
     """
-    dim = master_position.shape[1]
-    n_omega = master_vorticity.shape[1]
+    dim = len(dims)  # compile-time constants (geometry.dimension_tag)
+    n_omega = 1 if dim == 2 else 3
     for i in range(master_position.shape[0]):
         for k in range(dim):
             observed_position[i, k] = master_position[i, k]
@@ -151,8 +152,8 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
         for k in range(n_omega):
             observed_vorticity[i, k] = master_vorticity[i, k]
 
-        d0, d1, d2, distance = separation_one(master_position, master_target, i, length)
-        _store_direction(d0, d1, d2, distance, target_direction, i)
+        d0, d1, d2, distance = separation_one(master_position, master_target, i, length, dims)
+        _store_direction(d0, d1, d2, distance, target_direction, i, dims)
         arrived = distance < target_radius and not master_frozen[i]
         new_state = state_row(master_vorticity, master_direction, target_direction, i,
                               omega0, omega1, tolerance, dims)
@@ -164,7 +165,7 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
         flags[i] = ((_ARRIVED if arrived else 0) | (_CHANGED if changed else 0)
                     | (_TERMINAL if terminal else 0) | (_CHOOSE if choose else 0))
 
-        s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length)
+        s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length, dims)
         reward[i] = slave_distance - distance
         if changed:  # the slave restarts from its master
             for k in range(dim):
@@ -180,15 +181,15 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
             slave_has_history[i] = master_has_history[i]
             slave_frozen[i] = master_frozen[i]
         else:
-            _store_direction(s0, s1, s2, slave_distance, slave_control, i)
+            _store_direction(s0, s1, s2, slave_distance, slave_control, i, dims)
             for k in range(dim):
                 slave_velocity[i, k] = slave_sampled_velocity[i, k]
             for k in range(n_omega):
                 slave_vorticity[i, k] = slave_sampled_vorticity[i, k]
         control_row(action[i], target_direction, master_vorticity, i, tolerance, master_control, i, dims)
 
-        n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length)
-        _store_direction(n0, n1, n2, naive_distance, naive_control, i)
+        n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length, dims)
+        _store_direction(n0, n1, n2, naive_distance, naive_control, i, dims)
         naive_arrived[i] = naive_distance < target_radius and not naive_frozen[i]
 
 

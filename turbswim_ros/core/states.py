@@ -67,21 +67,21 @@ def _quadrant_of(along: float, across: float) -> int:
 
     0: [−π/4, π/4), 1: [π/4, 3π/4), 2: [−3π/4, −π/4), 3: [3π/4, 5π/4);
     decided by exact comparisons of ``along`` (∝ cos ψ) and ``across`` (∝ sin ψ).
+    The three first ranges are disjoint, so the bin is ``3 − 3[0] − 2[1] − [2]``
+    with non-short-circuit ``&``: no branch (the bin is random from swimmer to
+    swimmer, so branches here were mispredicted; NaN input still gives 3).
     """
-    if along > 0.0 and -along <= across < along:
-        return 0
-    if across > 0.0 and -across < along <= across:
-        return 1
-    if across < 0.0 and across <= along < -across:
-        return 2
-    return 3
+    in0 = (along > 0.0) & (-along <= across) & (across < along)
+    in1 = (across > 0.0) & (-across < along) & (along <= across)
+    in2 = (across < 0.0) & (across <= along) & (along < -across)
+    return 3 - 3 * np.int64(in0) - 2 * np.int64(in1) - np.int64(in2)
 
 
 @numba.njit(cache=True, inline="always")
 def _state_2d(w: np.ndarray, p: np.ndarray, t: np.ndarray, i: int, omega0: float) -> int:
-    """``4·S_ω + S_θ`` of row i (see :meth:`StateSpace2D.classify`)."""
+    """``4·S_ω + S_θ`` of row i (see :meth:`StateSpace2D.classify`), without branches."""
     omega = w[i, 0]
-    s_omega = 0 if omega > omega0 else (2 if omega < -omega0 else 1)
+    s_omega = 1 - np.int64(omega > omega0) + np.int64(omega < -omega0)
     cos_theta = t[i, 0] * p[i, 0] + t[i, 1] * p[i, 1]
     sin_theta = t[i, 0] * p[i, 1] - t[i, 1] * p[i, 0]
     return 4 * s_omega + _quadrant_of(cos_theta, sin_theta)

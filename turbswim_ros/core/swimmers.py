@@ -58,7 +58,7 @@ from .random_streams import unit_vectors
 __all__ = [
     "RELEASE_UNIFORMS", "physical_controls", "swimmer_velocity", "advance_positions",
     "advance_orientation", "instant_alignment", "rotate", "align", "release", "arrived",
-    "alignment_factor", "advance_population",
+    "alignment_factor", "advance_population", "cos_sin", "SMALL_ANGLE",
 ]
 
 #: Uniforms one release needs per swimmer: target (dim), placement direction, p̂ (dim − 1 each).
@@ -189,11 +189,14 @@ def _half_angle_2d(px: float, py: float, ox: float, oy: float) -> tuple[float, f
 
     θ is the counter-clockwise angle from ô to p̂, ``c = cos θ = ô·p̂``,
     ``s = sin θ = ô × p̂``; ``u = (1 + c, s)`` or, on the far side (c < 0,
-    avoiding the cancellation in 1 + c), the proportional ``(s, 1 − c)``.
+    avoiding the cancellation in 1 + c), the proportional ``(s, 1 − c)``. The
+    select is arithmetic (``1·a + 0·b`` is ``a`` exactly for finite numbers).
     """
     c = ox * px + oy * py
     s = ox * py - oy * px
-    return (1.0 + c, s) if c >= 0.0 else (s, 1.0 - c)
+    near = 1.0 * (c >= 0.0)  # 1.0 or 0.0: a branch-free select (the side is random per swimmer)
+    far = 1.0 - near
+    return near * (1.0 + c) + far * s, near * s + far * (1.0 - c)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -205,8 +208,36 @@ def _strang_matrix_2d(angle: float, q: float) -> tuple[float, float, float, floa
     and the rotation of p̂ by ``ω t/2`` is the rotation of u by
     ``angle = ω t/4``. ``q = exp(−t/4B)`` is that of each alignment half.
     """
-    c, s = math.cos(angle), math.sin(angle)
+    c, s = cos_sin(angle)
     return c, -q * s, q * s, (q * q) * c
+
+
+#: Below this |angle| :func:`cos_sin` sums the Taylor series (a swimmer turns by ω·dt/8 per call:
+#: |ω| dt ≲ 0.3 even in the strongest vortices of the paper's flows).
+SMALL_ANGLE = 0.125
+# Reciprocals of the Taylor denominators (multiplications: a division costs ~10× more).
+_INV6, _INV12, _INV20, _INV30, _INV42, _INV56, _INV72, _INV90 = (
+    1.0 / 6.0, 1.0 / 12.0, 1.0 / 20.0, 1.0 / 30.0, 1.0 / 42.0, 1.0 / 56.0, 1.0 / 72.0, 1.0 / 90.0)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def cos_sin(angle: float) -> tuple[float, float]:
+    """``(cos a, sin a)``; for ``|a| < 1/8`` by the Taylor series, else by the C library.
+
+    The rotation of every 2D swimmer needs one cos/sin pair per step, and the
+    library pair cost as much as the rest of the step. For ``|a| < 1/8`` the
+    truncated series (through a⁹ for sin, a¹⁰ for cos) is exact to a relative
+    ``a¹⁰/11! < 3·10⁻¹⁷``, below the round-off of float64, and is a few
+    multiplications; the test on |a| is almost always true, so well predicted.
+    Deterministic (no fastmath), hence the same for any batch.
+    """
+    if -SMALL_ANGLE < angle < SMALL_ANGLE:
+        a2 = angle * angle
+        s = angle * (1.0 - a2 * _INV6 * (1.0 - a2 * _INV20 * (1.0 - a2 * _INV42 * (1.0 - a2 * _INV72))))
+        c = 1.0 - a2 * 0.5 * (1.0 - a2 * _INV12 * (1.0 - a2 * _INV30 * (1.0 - a2 * _INV56
+                                                                       * (1.0 - a2 * _INV90))))
+        return c, s
+    return math.cos(angle), math.sin(angle)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
