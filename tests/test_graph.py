@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import signal
+import os
 import subprocess
 import sys
 import time
@@ -274,20 +275,25 @@ def test_external_naive_controller_reproduces_internal_naive_bitwise(run_built, 
         "the per-step control traffic must be logged at the sample decimation")
 
 
-def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_path):
-    config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20})
-    process = spawn_built(launch_command(config, tmp_path / "runs", "interrupted", "--shards", "2"))
-    folder = tmp_path / "runs" / "interrupted"
-    deadline = time.monotonic() + 90
+def wait_for_lockstep(process: subprocess.Popen, step: int = 40, timeout: float = 90.0) -> None:
+    """Read the launcher's output until the learner reports ``step`` (fails if the graph ended)."""
+    deadline = time.monotonic() + timeout
     lines = []
-    while time.monotonic() < deadline:                       # wait for the lockstep to run
+    while time.monotonic() < deadline:
         line = process.stdout.readline()
         lines.append(line)
-        if "[learner] t =" in line and "step      40" in line:
+        if "[learner] t =" in line and f"step {step:6d}" in line:
             break
         if process.poll() is not None:
             break
     assert process.poll() is None, "the graph ended before it was interrupted:\n" + "".join(lines[-50:])
+
+
+def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_path):
+    config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20})
+    process = spawn_built(launch_command(config, tmp_path / "runs", "interrupted", "--shards", "2"))
+    folder = tmp_path / "runs" / "interrupted"
+    wait_for_lockstep(process)
     process.send_signal(signal.SIGINT)
     try:
         rest, _ = process.communicate(timeout=60)
@@ -300,6 +306,53 @@ def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_pa
         "the interrupted run's log must hold the iterations done before SIGINT")
     assert got["q_swimmer"].size > 0, "the interrupted log must hold Q updates"
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q on SIGINT"
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Running (not gone, not a zombie nobody reaped)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_built, tmp_path):
+    """SIGKILL of launch_graph forwards nothing; the nodes must still stop, and the log stay readable.
+
+    Law: no orphan outlives its launcher (each node asks for SIGTERM on its
+    parent's death and stops at its next safe point).
+    """
+    config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20, "timeout_s": 600.0})
+    process = spawn_built(launch_command(config, tmp_path / "runs", "orphaned", "--shards", "2"))
+    wait_for_lockstep(process)
+    nodes = _children(process.pid)
+    assert len(nodes) == 4, f"expected flow solver, learner and 2 swimmer processes, found {nodes}"
+    process.kill()
+    process.wait()
+    deadline = time.monotonic() + 40.0
+    while time.monotonic() < deadline and any(_alive(pid) for pid in nodes):
+        time.sleep(0.2)
+    left = [pid for pid in nodes if _alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"node processes {left} outlived their killed launcher by 40 s (graph.timeout_s = 600)"
+    got, info = extract(run_built, tmp_path, tmp_path / "runs" / "orphaned")
+    assert info["counts"].get(topics.STATE_CHANGES, 0) >= 2 * 40, (
+        "the orphaned learner must have closed its log with the iterations it recorded")
 
 
 def test_learner_resumes_from_a_checkpoint(run_built, ros_built, tmp_path):

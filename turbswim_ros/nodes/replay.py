@@ -66,7 +66,7 @@ from ..core.params import Parameter, ParameterError, describe, resolve
 from ..io.mcap_read import McapError, RecoveryReport, read_messages, summary
 from ..io.records import nanoseconds_from_time
 from .graph_io import LOCKSTEP_DEPTH, Q_DEPTH, latched_qos, lockstep_qos
-from .runner import GraphNode, Interrupted, StopFlag, run_node
+from .runner import GraphNode, Interrupted, StopFlag, guard_exit, run_node
 
 NODE_NAME = "replay"
 
@@ -339,7 +339,9 @@ def main(args: Sequence[str] | None = None) -> int:
         epilog="ROS arguments: --ros-args [-p name:=value] [--params-file FILE] [-r __node:=name]\n"
                "parameters:\n" + describe(PARAMETERS) + "\n\ndetails: docs/replay.md")
     parser.parse_args(remove_ros_args(argv)[1:])
-    return run_node(NODE_NAME, ReplayNode, argv)
+    status = run_node(NODE_NAME, ReplayNode, argv)
+    guard_exit()
+    return status
 
 
 if __name__ == "__main__":
