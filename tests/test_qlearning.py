@@ -181,3 +181,21 @@ def test_arbitration_all_applies_every_change_in_id_order():
 def test_arbitration_rejects_two_changes_of_one_swimmer():
     with pytest.raises(ValueError, match="more than one state change"):
         arbitrate(_changes([4, 4]), np.random.default_rng(0), "one_random")
+
+
+def test_random_tie_break_is_uniform_among_the_maxima_only():
+    """Law: with ties drawn at random, every maximum is taken equally often and no other action ever."""
+    q = np.array([[0.0, 0.0, 0.0, 0.0], [1.0, 3.0, 3.0, -2.0], [0.5, 0.1, 0.2, 0.3]])
+    rng = np.random.default_rng(11)
+    n = 40_000
+    for state, allowed in ((0, [0, 1, 2, 3]), (1, [1, 2]), (2, [0])):
+        actions = greedy_actions(q, np.full(n, state), rng.random(n))
+        counts = np.bincount(actions, minlength=4)
+        assert set(np.flatnonzero(counts)) == set(allowed), f"state {state}: actions {counts}"
+        expected = n / len(allowed)
+        assert np.all(np.abs(counts[allowed] - expected) < 5 * np.sqrt(expected)), counts
+    # without tie uniforms: the lowest index, as before
+    assert greedy_actions(q, np.array([0, 1, 2])).tolist() == [0, 1, 0]
+    # the same uniforms give the same choices (shard-independent), and u → 1 stays in range
+    u = np.array([0.0, 0.2499, 0.25, 0.9999999999])
+    assert greedy_actions(q, np.zeros(4, np.int64), u).tolist() == [0, 0, 1, 3]

@@ -27,11 +27,13 @@ def cellular_samples(positions: np.ndarray, amplitude: float = 1.0) -> np.ndarra
 
 
 def make_shard(shard_id: int = 0, num_shards: int = 1, *, controller: str = "adversarial_q",
-               num_swimmers: int = 40, epsilon: float = 0.2, **swimmer_params) -> SwimmerShard:
+               num_swimmers: int = 40, epsilon: float = 0.2, tie_break: str = "lowest",
+               **swimmer_params) -> SwimmerShard:
     params = {"num_swimmers": num_swimmers, "controller": controller, "swim_speed_ratio": 1.0,
               "reorientation_ratio": 0.5, **swimmer_params}
     return SwimmerShard(params, state_space(2), dim=2, length=L, seed=1234, u_rms=1.0,
-                        omega_rms=1.0, epsilon=epsilon, shard_id=shard_id, num_shards=num_shards)
+                        omega_rms=1.0, epsilon=epsilon, shard_id=shard_id, num_shards=num_shards,
+                        tie_break=tie_break)
 
 
 def run(shards: list[SwimmerShard], steps: int, q: np.ndarray, dt: float = 0.02,
@@ -194,3 +196,27 @@ def test_restarted_slave_is_advanced_with_the_flow_at_its_new_position():
             "position: with both acting naively their positions must stay equal")
         checked += len(naive_now)
     assert checked > 20, "expected state changes into naive states"
+
+
+@pytest.mark.parametrize("tie_break", ["lowest", "random"])
+def test_tie_break_decides_how_smart_swimmers_start_from_a_flat_q(tie_break):
+    """Law: with Q = 0 everywhere, 'lowest' starts every master naive (action 0, reward 0);
+    'random' draws the actions uniformly, and the draws do not depend on the sharding."""
+    q = np.zeros((12, 4))
+    whole = make_shard(num_swimmers=4000, epsilon=0.0, tie_break=tie_break)
+    whole.sense(cellular_samples(whole.sample_positions()), 0, 0.0, 0.02, q)
+    counts = np.bincount(whole.action, minlength=4)
+    if tie_break == "lowest":
+        assert counts.tolist() == [4000, 0, 0, 0]
+    else:
+        assert np.all(np.abs(counts - 1000) < 5 * np.sqrt(1000)), f"actions not uniform: {counts}"
+    parts = [make_shard(k, 3, num_swimmers=4000, epsilon=0.0, tie_break=tie_break) for k in range(3)]
+    for part in parts:
+        part.sense(cellular_samples(part.sample_positions()), 0, 0.0, 0.02, q)
+    assert np.array_equal(np.concatenate([p.action for p in parts]), whole.action)
+
+
+def test_unknown_tie_break_is_refused_with_its_name():
+    with pytest.raises(ParameterError, match="tie_break"):
+        make_shard(tie_break="first")
+

@@ -187,11 +187,12 @@ class Engine:
         self.state_space = make_state_space(self.flow.dim, **sections["states"])
         self.learner = Learner(self.state_space.num_states, self.state_space.num_actions,
                                sections["learning"], rng=seeds["arbitration"])
-        epsilon = resolve(LEARNING_PARAMETERS, sections["learning"]).epsilon
+        learning = resolve(LEARNING_PARAMETERS, sections["learning"])
         self.shards = [
             SwimmerShard(sections["swimmers"], self.state_space, dim=self.flow.dim,
                          length=self.flow.length, seed=seeds["swimmers"], u_rms=self.u_rms,
-                         omega_rms=self.omega_rms, epsilon=epsilon, shard_id=k,
+                         omega_rms=self.omega_rms, epsilon=learning.epsilon,
+                         tie_break=learning.tie_break, shard_id=k,
                          num_shards=self.run_params.num_shards, time=self.flow.time)
             for k in range(self.run_params.num_shards)]
         self.arrivals = ArrivalLog()

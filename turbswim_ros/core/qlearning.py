@@ -34,6 +34,8 @@ from .params import Parameter
 
 UPDATE_RULES: tuple[str, ...] = ("one_random", "all")
 
+TIE_BREAKS = ("lowest", "random")
+
 PARAMETERS: tuple[Parameter, ...] = (
     Parameter("learning_rate", 0.01, "learning rate λ of the Bellman update, eq. (5) (paper's table)",
               low=0.0, high=1.0, low_open=True),
@@ -45,31 +47,47 @@ PARAMETERS: tuple[Parameter, ...] = (
               "'one_random' (the paper: one chosen uniformly at random) or 'all'",
               kind="str", choices=UPDATE_RULES),
     Parameter("q_initial", 0.0, "initial value of every Q(s, a); with equal values the greedy "
-              "action is action 0 = T̂ (naive)", unit="length"),
+              "action is action 0 = T̂ (naive) unless tie_break is 'random'", unit="length"),
+    Parameter("tie_break", "lowest", "greedy action among equal Q(s, a): 'lowest' index (with "
+              "Q = q_initial everywhere the smart swimmers start naive) or 'random' (uniformly among "
+              "the maxima, drawn per decision: they start with random actions)",
+              kind="str", choices=TIE_BREAKS),
 )
 
 
-def greedy_actions(q: np.ndarray, states: np.ndarray) -> np.ndarray:
-    """argmax_a Q(s, a) for each state; ties go to the lowest action index.
+def greedy_actions(q: np.ndarray, states: np.ndarray, tie_uniform: np.ndarray | None = None) -> np.ndarray:
+    """argmax_a Q(s, a) for each state; ties to the lowest action index, or at random.
 
     ``numpy.argmax`` returns the first maximum, so a Q matrix with all entries
     equal (the zero initialisation) maps every state to action 0 = T̂, i.e. the
-    smart swimmers start out naive.
+    smart swimmers start out naive. With ``tie_uniform`` (one uniform in
+    [0, 1) per state to decide) the action is drawn uniformly among the
+    maxima instead: ``floor(u · #maxima)``-th maximum in index order.
     """
-    control_map = np.argmax(np.asarray(q), axis=1).astype(np.int64)   # S entries, then one gather
-    return control_map[np.asarray(states, dtype=np.int64)]
+    q = np.asarray(q)
+    states = np.asarray(states, dtype=np.int64)
+    if tie_uniform is None:
+        control_map = np.argmax(q, axis=1).astype(np.int64)   # S entries, then one gather
+        return control_map[states]
+    best = (q == q.max(axis=1, keepdims=True))[states]       # (count, A): the maxima of each row
+    counts = best.sum(axis=1)
+    pick = np.minimum((np.asarray(tie_uniform, dtype=np.float64) * counts).astype(np.int64), counts - 1)
+    rank = np.cumsum(best, axis=1) - 1                      # index of each maximum among the maxima
+    return np.argmax(best & (rank == pick[:, None]), axis=1).astype(np.int64)
 
 
 def epsilon_greedy(q: np.ndarray, states: np.ndarray, explore_uniform: np.ndarray,
-                   action_uniform: np.ndarray, epsilon: float) -> np.ndarray:
+                   action_uniform: np.ndarray, epsilon: float,
+                   tie_uniform: np.ndarray | None = None) -> np.ndarray:
     """Actions of the ε-greedy rule, P[ô] = ε/A + (1 − ε) δ(ô − ô_max), vectorised.
 
     Swimmer ``i`` explores when ``explore_uniform[i] < epsilon`` and then takes
     action ``floor(action_uniform[i] * A)`` (uniform over all A actions, the
     greedy one included, hence the ε/A term); otherwise it takes the greedy
-    action with ties to the lowest index. Uniforms lie in [0, 1) and come from
-    the caller, so the same swimmer at the same step acts the same way however
-    the population is sharded.
+    action, with ties to the lowest index, or drawn with ``tie_uniform[i]``
+    among the maxima when given (:func:`greedy_actions`). Uniforms lie in
+    [0, 1) and come from the caller, so the same swimmer at the same step acts
+    the same way however the population is sharded.
     """
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 2:
@@ -79,11 +97,12 @@ def epsilon_greedy(q: np.ndarray, states: np.ndarray, explore_uniform: np.ndarra
     states = np.asarray(states, dtype=np.int64)
     explore_uniform = np.asarray(explore_uniform, dtype=np.float64)
     action_uniform = np.asarray(action_uniform, dtype=np.float64)
-    if explore_uniform.shape != states.shape or action_uniform.shape != states.shape:
-        raise ValueError("states, explore_uniform and action_uniform must have the same shape, got "
-                         f"{states.shape}, {explore_uniform.shape}, {action_uniform.shape}")
+    uniforms = [explore_uniform, action_uniform] + ([] if tie_uniform is None else [np.asarray(tie_uniform)])
+    if any(u.shape != states.shape for u in uniforms):
+        raise ValueError("states and the uniforms (explore, action[, tie]) must have the same shape, got "
+                         f"{states.shape} and {[u.shape for u in uniforms]}")
     num_actions = q.shape[1]
-    actions = greedy_actions(q, states)
+    actions = greedy_actions(q, states, tie_uniform)
     explore = np.flatnonzero(explore_uniform < epsilon)   # ε_g = 0.001: a handful per step
     if explore.size:
         actions[explore] = np.minimum((action_uniform[explore] * num_actions).astype(np.int64),

@@ -35,7 +35,7 @@ import numpy as np
 from . import random_streams, swimmers
 from .geometry import dimension_tag, separation_one
 from .params import Parameter, ParameterError, resolve
-from .qlearning import StateChanges, epsilon_greedy
+from .qlearning import TIE_BREAKS, StateChanges, epsilon_greedy
 from .states import StateSpace, control_row, state_row
 from .statistics import MASTER, NAIVE
 
@@ -231,12 +231,14 @@ class SwimmerShard:
     Parameters are those of :data:`PARAMETERS`; ``state_space`` gives states
     and actions; ``seed`` keys the counter-based streams;
     ``flow_statistics`` (u_rms, omega_rms) turn the dimensionless controls
-    into V_s, B and ω₀.
+    into V_s, B and ω₀; ``epsilon`` and ``tie_break`` are the learning section's ε-greedy
+    settings (:mod:`.qlearning`).
     """
 
     def __init__(self, params: Mapping | None, state_space: StateSpace, *, dim: int, length: float,
                  seed: int, u_rms: float, omega_rms: float, epsilon: float,
-                 shard_id: int = 0, num_shards: int = 1, time: float = 0.0) -> None:
+                 shard_id: int = 0, num_shards: int = 1, time: float = 0.0,
+                 tie_break: str = "lowest") -> None:
         self.params = resolve(PARAMETERS, params, section="swimmers")
         if not 0 <= shard_id < num_shards:
             raise ParameterError(f"parameter 'shard_id' = {shard_id!r} is invalid: allowed an integer "
@@ -250,6 +252,10 @@ class SwimmerShard:
         self.dim, self.length, self.seed = dim, float(length), int(seed)
         self.shard_id, self.num_shards = shard_id, num_shards
         self.epsilon = float(epsilon)
+        if tie_break not in TIE_BREAKS:
+            raise ParameterError(f"parameter 'tie_break' = {tie_break!r} is invalid: allowed one of "
+                                 f"{', '.join(TIE_BREAKS)}")
+        self.tie_break = tie_break
         self.omega_rms = float(omega_rms)
         self.swim_speed, self.reorientation_time = swimmers.physical_controls(
             self.params.swim_speed_ratio, self.params.reorientation_ratio, u_rms, omega_rms)
@@ -402,8 +408,9 @@ class SwimmerShard:
             return np.zeros(len(states), dtype=np.int64)
         if q is None:
             raise ValueError("the adversarial_q controller needs the shared Q matrix")
-        u = random_streams.uniforms(self.seed, STREAM_EXPLORATION, ids, step, 2)
-        return epsilon_greedy(q, states, u[:, 0], u[:, 1], self.epsilon)
+        tie = self.tie_break == "random"
+        u = random_streams.uniforms(self.seed, STREAM_EXPLORATION, ids, step, 3 if tie else 2)
+        return epsilon_greedy(q, states, u[:, 0], u[:, 1], self.epsilon, u[:, 2] if tie else None)
 
     def _release(self, pop: _Population, mask: np.ndarray, stream: int, step: int,
                  release_time: float) -> None:

@@ -169,7 +169,8 @@ class Swimmer(GraphNode):
         self.shard = SwimmerShard(self.given["swimmers"], self.state_space, dim=self.dim,
                                   length=self.length, seed=self.seed, u_rms=float(ref.u_rms),
                                   omega_rms=float(ref.omega_rms),
-                                  epsilon=self.sections["learning"]["epsilon"], shard_id=self.shard_id,
+                                  epsilon=self.sections["learning"]["epsilon"],
+                                  tie_break=self.sections["learning"]["tie_break"], shard_id=self.shard_id,
                                   num_shards=self.num_shards, time=float(ref.time))
         self.time = float(ref.time)
         self.spin_until(lambda: self.q_base is not None, f"the learner's first Q matrix on {topics.Q_MATRIX}")
