@@ -312,3 +312,57 @@ def test_train_writes_run_mcap_with_the_arrivals_of_its_run_folder(tmp_path):
     np.testing.assert_array_equal(ids, csv.swimmer_id, err_msg="run.mcap and arrivals.csv hold the same arrivals")
     assert summary(log).recovery.ok
     assert re.match(r"turbswim_ros/", summary(log).library)
+
+
+def _for_mcap_ros2(value):
+    """A decoded message as the types mcap-ros2-support's own serializer takes (lists, bytes, dicts)."""
+    if hasattr(value, "__dict__"):
+        return {key: _for_mcap_ros2(item) for key, item in vars(value).items()}
+    if isinstance(value, list):
+        return [_for_mcap_ros2(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return value.tobytes() if value.dtype == np.uint8 else value.tolist()
+    return value
+
+
+def test_numpy_cdr_encoder_writes_the_bytes_of_mcap_ros2s_serializer(recorded):
+    """Law: every logged message, decoded and encoded again, is the same bytes with our encoder and
+    with mcap-ros2-support's dynamic serializer (the reference), up to the 4-byte DDS padding."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from turbswim_ros.io.cdr import NumpyCdrEncoder
+    from turbswim_ros.io.mcap_read import NumpyCdrDecoder
+
+    seen: dict[str, int] = {}
+    codecs: dict[str, tuple] = {}
+    with open(recorded["path"], "rb") as handle:
+        reader = make_reader(handle)
+        for schema, channel, message in reader.iter_messages():
+            if schema.name not in codecs:
+                text = schema.data.decode()
+                codecs[schema.name] = (NumpyCdrDecoder(schema.name, text), NumpyCdrEncoder(schema.name, text),
+                                       serialize_dynamic(schema.name, text)[schema.name])
+            decode, encode, reference = codecs[schema.name]
+            if seen.get(channel.topic, 0) >= 25:
+                continue
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            value = decode(message.data)
+            ours, theirs = encode(value), reference(_for_mcap_ros2(value))
+            assert ours == theirs, f"{channel.topic} ({schema.name}): encodings differ"
+            assert message.data == ours + bytes(-len(ours) % 4), f"{channel.topic}: not the logged bytes"
+    assert set(seen) == set(ENGINE_TOPICS), f"topics checked: {sorted(seen)}"
+
+
+def test_numpy_cdr_encoder_refuses_values_its_field_cannot_hold():
+    from turbswim_ros.io.cdr import NumpyCdrEncoder
+    from turbswim_ros.io.msg_schema import schema_text
+
+    name = "turbswim_ros/msg/StateChanges"
+    encode = NumpyCdrEncoder(name, schema_text(name))
+    good = {"step": 3, "previous_state": np.array([0, 11]), "action": [1, 2], "next_state": [4, 5],
+            "swimmer_id": np.array([7, 8], np.uint64), "reward": [0.5, -0.25], "terminal": [False, True]}
+    assert encode(good)[:4] == b"\x00\x01\x00\x00"
+    with pytest.raises(ValueError, match="previous_state.*outside"):
+        encode({**good, "previous_state": np.array([-1, 2])})
+    with pytest.raises(ValueError, match="action.*non-integer"):
+        encode({**good, "action": [0.5, 1.0]})

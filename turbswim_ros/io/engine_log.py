@@ -5,8 +5,9 @@ run and writes, on the topics of :mod:`turbswim_ros.topics` and with their
 types, what the graph's learner logs: the parameters, every state change,
 arrival and Q-matrix update, and at chosen intervals the flow diagnostics with
 E(k), vorticity snapshots, the swimmers' states and ``/clock``. Messages are
-built by :mod:`.records`, CDR-encoded by ``mcap-ros2-support``'s dynamic
-serializer from the ``ros2msg`` schema text of :mod:`.msg_schema`, and stored by
+built by :mod:`.records`, CDR-encoded by :class:`.cdr.NumpyCdrEncoder` (the
+bytes of ``mcap-ros2-support``'s serializer, array by array) from the
+``ros2msg`` schema text of :mod:`.msg_schema`, and stored by
 :class:`~turbswim_ros.io.mcap_log.McapLogger`, so profile (``ros2``), schema
 encoding (``ros2msg``), message encoding (``cdr``), channel metadata and crash
 safety are those of the graph's logs. A run's MCAP file is then the single
@@ -50,9 +51,10 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .. import topics
+from .cdr import NumpyCdrEncoder
 from .mcap_log import McapLogger
 from .msg_schema import schema_text, type_name_from_short
-from .records import (arrivals_record, clock_record, encodable, flow_diagnostics_record,
+from .records import (arrivals_record, clock_record, flow_diagnostics_record,
                       nanoseconds_from_time, parameters_record, q_matrix_record,
                       state_changes_record, swimmer_states_record, vorticity_snapshot_record)
 
@@ -70,18 +72,16 @@ class CdrEncoder:
     """CDR encoders of message types built from their ``ros2msg`` schema text (cached per type)."""
 
     def __init__(self) -> None:
-        self._encoders: dict[str, Callable[[Any], bytes]] = {}
+        self._encoders: dict[str, NumpyCdrEncoder] = {}
 
     def encode(self, type_name: str, record: Mapping[str, Any]) -> bytes:
         """The CDR bytes of ``record`` (a :mod:`.records` dict) as message type ``type_name``."""
         full = type_name_from_short(type_name)
         encoder = self._encoders.get(full)
         if encoder is None:
-            from mcap_ros2._dynamic import serialize_dynamic
-
-            encoder = serialize_dynamic(full, schema_text(full))[full]
+            encoder = NumpyCdrEncoder(full, schema_text(full))
             self._encoders[full] = encoder
-        data = encoder(encodable(record))
+        data = encoder(record)
         # DDS sends CDR payloads padded with zeros to a multiple of 4 bytes, and the learner logs
         # what it receives; padding here makes the engine's logs byte-identical to the graph's.
         return data + bytes(-len(data) % 4)

@@ -41,6 +41,7 @@ from mcap.exceptions import McapError as _LibraryMcapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Footer, Header, Metadata, Schema, Statistics
 
+from .cdr import NUMPY_CODES, message_specs
 from .mcap_log import LIBRARY_PREFIX, MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
 from .msg_schema import PACKAGE_NAME
 
@@ -550,11 +551,6 @@ def _time_ok(log_time: int, start_ns: int | None, end_ns: int | None) -> bool:
 
 
 # ---------------------------------------------------------------------------- numpy CDR decoding
-_NUMPY_CODES = {"bool": "?", "byte": "u1", "char": "i1", "int8": "i1", "uint8": "u1",
-                "int16": "i2", "uint16": "u2", "int32": "i4", "uint32": "u4", "int64": "i8",
-                "uint64": "u8", "float32": "f4", "float64": "f8"}
-
-
 class NumpyCdrDecoder:
     """Decodes CDR payloads into ``SimpleNamespace`` objects whose primitive arrays are numpy arrays.
 
@@ -569,15 +565,7 @@ class NumpyCdrDecoder:
     """
 
     def __init__(self, schema_name: str, schema_text: str) -> None:
-        from mcap_ros2._vendor.rosidl_adapter.parser import parse_message_string
-
-        from .msg_schema import split_schema_text, type_name_to_short
-        self._specs: dict[str, Any] = {}
-        for name, text in split_schema_text(schema_text).items():
-            short = type_name_to_short(name or schema_name)
-            package, type_name = short.split("/")
-            self._specs[short] = parse_message_string(package, type_name, text)
-        self._root = type_name_to_short(schema_name)
+        self._specs, self._root = message_specs(schema_name, schema_text)
 
     def __call__(self, data: bytes) -> Any:
         if len(data) < 4:
@@ -620,7 +608,7 @@ class NumpyCdrDecoder:
                         item, pos = _cdr_string(data, pos, order)
                         value.append(item)
             else:
-                dtype = np.dtype(order + _NUMPY_CODES[ftype.type])
+                dtype = np.dtype(order + NUMPY_CODES[ftype.type])
                 size = dtype.itemsize
                 n = 1 if count is None else count
                 if n:

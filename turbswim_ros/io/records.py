@@ -6,8 +6,8 @@ numeric sequences as flat, C-ordered numpy arrays of the field's dtype
 (``uint64[]`` → ``np.uint64``, ``float32[]`` → ``np.float32``, ...). The same
 dicts feed two writers:
 
-* :mod:`turbswim_ros.io.engine_log` CDR-encodes them with ``mcap-ros2-support``
-  (see :func:`encodable`) for the in-process engine's MCAP log;
+* :mod:`turbswim_ros.io.engine_log` CDR-encodes them (:class:`.cdr.NumpyCdrEncoder`)
+  for the in-process engine's MCAP log;
 * the rclpy nodes can fill their messages from them field by field
   (``msg.values = array_field(record["values"], np.float64)``), so the node
   graph and the engine log the same contents.
@@ -296,27 +296,8 @@ def parameters_from_record(data: str) -> dict[str, dict[str, Any]]:
     return out
 
 
-# ---------------------------------------------------------------------------- encoding
-def encodable(record: Any) -> Any:
-    """A record in the types ``mcap_ros2``'s dynamic serializer takes.
-
-    Its encoder accepts lists, tuples, ``bytes`` and ``array.array``, not
-    numpy: ``uint8`` arrays become ``bytes`` (its fast path), other arrays
-    lists of Python numbers; nested dicts are converted recursively.
-    """
-    if isinstance(record, Mapping):
-        return {key: encodable(value) for key, value in record.items()}
-    if isinstance(record, np.ndarray):
-        if record.dtype == np.uint8:
-            return record.tobytes()
-        return record.ravel().tolist()
-    if isinstance(record, np.generic):
-        return record.item()
-    return record
-
-
 __all__ = [
-    "NO_STATE", "SLICE_FULL", "SLICE_Z0_OMEGA_Z", "arrivals_record", "clock_record", "encodable",
+    "NO_STATE", "SLICE_FULL", "SLICE_Z0_OMEGA_Z", "arrivals_record", "clock_record",
     "flow_diagnostics_record", "header", "nanoseconds_from_stamp", "nanoseconds_from_time",
     "parameters_from_record", "parameters_record", "plain", "q_matrix_record", "stamp_from_time",
     "state_changes_record", "swimmer_states_record", "time_from_stamp", "vorticity_snapshot_record",
