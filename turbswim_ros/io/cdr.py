@@ -52,13 +52,23 @@ def message_specs(schema_name: str, schema_text: str) -> tuple[dict[str, Any], s
 
 
 def _align(out: bytearray, size: int) -> None:
-    out += bytes(-(len(out) - 4) % size)
+    pad = -(len(out) - 4) % size
+    if pad:
+        out += bytes(pad)
 
 
 def _field_value(value: Any, name: str) -> Any:
+    if value is None:
+        return None
+    if isinstance(value, dict):
+        return value.get(name)
     if isinstance(value, Mapping):
         return value.get(name)
     return getattr(value, name, None)
+
+
+# Kinds of field in a compiled plan.
+_SCALAR, _ARRAY, _STRING, _STRINGS, _NESTED, _NESTED_ARRAY = range(6)
 
 
 class NumpyCdrEncoder:
@@ -70,86 +80,104 @@ class NumpyCdrEncoder:
     dicts or objects. A missing field (``None``) is written as its zero value
     (0, ``""``, empty sequence, nested zeros), as ``mcap-ros2-support`` does.
     No padding after the last field (a DDS writer pads to 4 bytes: the caller's
-    business).
+    business). Each message type is compiled once into a plan of its fields.
     """
 
     def __init__(self, schema_name: str, schema_text: str) -> None:
         self._specs, self._root = message_specs(schema_name, schema_text)
+        self._plans: dict[str, list[tuple]] = {}
+        self._root_plan = self._plan(self._root)
 
     def __call__(self, record: Any) -> bytes:
         out = bytearray(ENCAPSULATION_LE)
-        self._write(self._specs[self._root], record, out)
+        self._write(self._root_plan, record, out)
         return bytes(out)
 
-    def _write(self, spec: Any, value: Any, out: bytearray) -> None:
-        if not spec.fields:                       # rosidl's placeholder member of an empty message
-            out.append(0)
-            return
-        for fld in spec.fields:
+    def _plan(self, short: str) -> list[tuple]:
+        """(name, kind, dtype or nested plan, fixed size) per field of message ``short``."""
+        if short in self._plans:
+            return self._plans[short]
+        plan: list[tuple] = []
+        self._plans[short] = plan
+        for fld in self._specs[short].fields:
             ftype = fld.type
-            item = None if value is None else _field_value(value, fld.name)
             fixed = ftype.array_size if ftype.is_array and not ftype.is_upper_bound else None
             if not ftype.is_primitive_type():
-                nested = self._specs[f"{ftype.pkg_name}/{ftype.type}"]
-                if not ftype.is_array:
-                    self._write(nested, item, out)
-                    continue
-                items = list(item) if item is not None else []
-                items = self._sized(items, fixed, fld.name, out, default=None)
-                for element in items:
-                    self._write(nested, element, out)
-            elif ftype.type in ("string", "wstring"):
-                if ftype.type == "wstring":
-                    raise ValueError(f"field {fld.name!r}: wstring is not supported")
-                if not ftype.is_array:
-                    self._string(item, out)
-                    continue
-                items = [item] if isinstance(item, str) else list(item or [])
-                for text in self._sized(items, fixed, fld.name, out, default=""):
-                    self._string(text, out)
+                nested = self._plan(f"{ftype.pkg_name}/{ftype.type}")
+                plan.append((fld.name, _NESTED_ARRAY if ftype.is_array else _NESTED, nested, fixed))
+            elif ftype.type == "wstring":
+                raise ValueError(f"field {fld.name!r}: wstring is not supported")
+            elif ftype.type == "string":
+                plan.append((fld.name, _STRINGS if ftype.is_array else _STRING, None, fixed))
             else:
                 dtype = np.dtype("<" + NUMPY_CODES[ftype.type])
-                if not ftype.is_array:
-                    _align(out, dtype.itemsize)
-                    out += self._array(0 if item is None else item, dtype, fld.name).tobytes()
-                    continue
-                array = self._array([] if item is None else item, dtype, fld.name).ravel()
+                plan.append((fld.name, _ARRAY if ftype.is_array else _SCALAR, dtype, fixed))
+        return plan
+
+    def _write(self, plan: list[tuple], value: Any, out: bytearray) -> None:
+        if not plan:                               # rosidl's placeholder member of an empty message
+            out.append(0)
+            return
+        for name, kind, what, fixed in plan:
+            item = _field_value(value, name)
+            if kind == _ARRAY:
+                array = _converted([] if item is None else item, what, name).ravel()
                 if fixed is not None and array.size != fixed:
-                    raise ValueError(f"field {fld.name!r} is a fixed array of {fixed}, got {array.size} values")
+                    raise ValueError(f"field {name!r} is a fixed array of {fixed}, got {array.size} values")
                 if fixed is None:
                     _align(out, 4)
                     out += _UINT32.pack(array.size)
                 if array.size:
-                    _align(out, dtype.itemsize)
+                    _align(out, what.itemsize)
                     out += array.tobytes()
+            elif kind == _SCALAR:
+                _align(out, what.itemsize)
+                out += _converted(0 if item is None else item, what, name).tobytes()
+            elif kind == _STRING:
+                _string(item, out)
+            elif kind == _NESTED:
+                self._write(what, item, out)
+            else:
+                items = [item] if isinstance(item, str) else list(item or [])
+                for element in _sized(items, fixed, name, out, "" if kind == _STRINGS else None):
+                    if kind == _STRINGS:
+                        _string(element, out)
+                    else:
+                        self._write(what, element, out)
 
-    @staticmethod
-    def _sized(items: list, fixed: int | None, name: str, out: bytearray, default: Any) -> list:
-        if fixed is not None:
-            if len(items) > fixed:
-                raise ValueError(f"field {name!r} is a fixed array of {fixed}, got {len(items)} values")
-            return items + [default] * (fixed - len(items))
-        _align(out, 4)
-        out += _UINT32.pack(len(items))
-        return items
 
-    @staticmethod
-    def _string(text: Any, out: bytearray) -> None:
-        data = ("" if text is None else str(text)).encode("utf-8")
-        _align(out, 4)
-        out += _UINT32.pack(len(data) + 1)
-        out += data
-        out.append(0)
+def _sized(items: list, fixed: int | None, name: str, out: bytearray, default: Any) -> list:
+    """The elements of an array field: the length prefix of a sequence, or padding to a fixed size."""
+    if fixed is not None:
+        if len(items) > fixed:
+            raise ValueError(f"field {name!r} is a fixed array of {fixed}, got {len(items)} values")
+        return items + [default] * (fixed - len(items))
+    _align(out, 4)
+    out += _UINT32.pack(len(items))
+    return items
 
-    @staticmethod
-    def _array(value: Any, dtype: np.dtype, name: str) -> np.ndarray:
-        given = np.asarray(value)
-        if dtype.kind in "iu" and given.dtype.kind in "iuf" and given.size and given.dtype != dtype:
-            info = np.iinfo(dtype)
-            low, high = given.min(), given.max()
-            if given.dtype.kind == "f" and not np.array_equal(given, np.round(given)):
-                raise ValueError(f"field {name!r} ({dtype.name}) got non-integer values")
-            if low < info.min or high > info.max:
-                raise ValueError(f"field {name!r} ({dtype.name}) got values in [{low}, {high}], "
-                                 f"outside [{info.min}, {info.max}]")
-        return given.astype(dtype, copy=False)
+
+def _string(text: Any, out: bytearray) -> None:
+    data = ("" if text is None else str(text)).encode("utf-8")
+    _align(out, 4)
+    out += _UINT32.pack(len(data) + 1)
+    out += data
+    out.append(0)
+
+
+_LIMITS = {np.dtype("<" + code): np.iinfo(code) for code in ("i1", "u1", "i2", "u2", "i4", "u4", "i8", "u8")}
+
+
+def _converted(value: Any, dtype: np.dtype, name: str) -> np.ndarray:
+    """``value`` as an array of ``dtype``; integers that the type cannot hold are refused."""
+    given = np.asarray(value)
+    if (given.dtype != dtype and dtype in _LIMITS and given.dtype.kind in "iuf" and given.size
+            and not np.can_cast(given.dtype, dtype, "safe")):
+        info = _LIMITS[dtype]
+        low, high = given.min(), given.max()
+        if given.dtype.kind == "f" and not np.array_equal(given, np.round(given)):
+            raise ValueError(f"field {name!r} ({dtype.name}) got non-integer values")
+        if low < info.min or high > info.max:
+            raise ValueError(f"field {name!r} ({dtype.name}) got values in [{low}, {high}], "
+                             f"outside [{info.min}, {info.max}]")
+    return given.astype(dtype, copy=False)

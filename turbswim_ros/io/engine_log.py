@@ -202,7 +202,10 @@ class EngineRecorder:
         """``(shard id, row indices)`` of the rows each shard owns, for shards that own any."""
         out = []
         for shard in self.engine.shards:
-            rows = np.flatnonzero(np.isin(swimmer_id, shard.master.ids))
+            ids = shard.master.ids                    # a contiguous range of global ids
+            if not ids.size or not swimmer_id.size:
+                continue
+            rows = np.flatnonzero((swimmer_id >= ids[0]) & (swimmer_id <= ids[-1]))
             if rows.size:
                 out.append((shard.shard_id, rows))
         return out
