@@ -39,6 +39,7 @@
       learning_rate: 0.01
       discount: 0.99
       epsilon: 0.001
+      tie_break: random          # greedy ties at random (docs/learning.md)
     graph:
       max_steps: 0               # 0: until run.duration
       timeout_s: 60.0

@@ -54,3 +54,5 @@ base:
     epsilon: 0.001
     update_rule: one_random
     q_initial: 0.0
+    tie_break: random         # greedy ties at random (the paper does not say; 'lowest' never
+                              # learns in these runs: docs/reproduction.md)

@@ -46,12 +46,12 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("update_rule", "one_random", "which of an iteration's state changes update Q: "
               "'one_random' (the paper: one chosen uniformly at random) or 'all'",
               kind="str", choices=UPDATE_RULES),
-    Parameter("q_initial", 0.0, "initial value of every Q(s, a); with equal values the greedy "
-              "action is action 0 = T̂ (naive) unless tie_break is 'random'", unit="length"),
-    Parameter("tie_break", "lowest", "greedy action among equal Q(s, a): 'lowest' index (with "
-              "Q = q_initial everywhere the smart swimmers start naive) or 'random' (uniformly among "
-              "the maxima, drawn per decision: they start with random actions)",
-              kind="str", choices=TIE_BREAKS),
+    Parameter("q_initial", 0.0, "initial value of every Q(s, a) (with tie_break 'lowest', equal "
+              "values make the greedy action 0 = T̂, naive)", unit="length"),
+    Parameter("tie_break", "random", "greedy action among equal Q(s, a): 'random' (uniformly among "
+              "the maxima, drawn per decision, the textbook rule: from a flat Q the smart swimmers "
+              "start with random actions) or 'lowest' index (they start naive, and a naive master's "
+              "reward is exactly 0: docs/reproduction.md)", kind="str", choices=TIE_BREAKS),
 )
 
 

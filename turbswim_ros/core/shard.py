@@ -238,7 +238,7 @@ class SwimmerShard:
     def __init__(self, params: Mapping | None, state_space: StateSpace, *, dim: int, length: float,
                  seed: int, u_rms: float, omega_rms: float, epsilon: float,
                  shard_id: int = 0, num_shards: int = 1, time: float = 0.0,
-                 tie_break: str = "lowest") -> None:
+                 tie_break: str = "random") -> None:
         self.params = resolve(PARAMETERS, params, section="swimmers")
         if not 0 <= shard_id < num_shards:
             raise ParameterError(f"parameter 'shard_id' = {shard_id!r} is invalid: allowed an integer "

@@ -26,6 +26,6 @@ base:
   flow: {dimension: 2, nu: 0.002, alpha: 0.05}
   swimmers: {controller: adversarial_q}
   states: {omega0_ratio: 1.0}
-  learning: {learning_rate: 0.01, discount: 0.99, epsilon: 0.001, update_rule: one_random, q_initial: 0.0}
+  learning: {learning_rate: 0.01, discount: 0.99, epsilon: 0.001, update_rule: one_random, q_initial: 0.0, tie_break: lowest}
 variants:
   all: {learning: {update_rule: all}}
