@@ -16,7 +16,7 @@ sweep:
   swimmer_state_interval: 10000
   swim_speed_ratios: [0.5, 1.0, 2.0]
   reorientation_ratios: [0.5, 2.0]
-  seeds: [1, 2, 3]
+  seeds: [1, 2, 3, 4, 5, 6]
   training_tau: 200.0
   measurement_tau: 150.0
   inset_swim_speed_ratio: 1.0
