@@ -10,10 +10,10 @@
 #   is still resolved, k_max η ≈ 1.3, R_λ ≈ 130 as in the paper's table);
 # - 2,000 instead of 10,000 smart swimmers (and as many naive): about 5× fewer
 #   arrivals, so within-run intervals ≈ 2.2× wider;
-# - 200 τ_Ω of training and a 150 τ_Ω measurement window: the control map of a
-#   pilot run (Ṽ_s = 1, B̃ = 0.5) stopped changing after ≈ 75 τ_Ω, but slower
-#   learning at other points is not excluded; swimmers with T > 350 τ_Ω are
-#   never counted (a bias where ⟨T⟩ is large, Ṽ_s = 0.5);
+# - 200 τ_Ω of training and a 150 τ_Ω measurement window: with random ties 31 of
+#   36 control maps (6 seeds) were final within 55 τ_Ω, but swimmers with
+#   T > 350 τ_Ω are never counted (a bias where ⟨T⟩ is large: Ṽ_s = 0.5, B̃ = 2,
+#   where the paper preset's 1,000 τ_Ω show a gain the quick grid does not);
 # - the time step comes from the CFL condition (δt = dt_max = 0.01 here), not
 #   the paper's δt = 5·10⁻⁴: with the paper's one Q update per iteration this
 #   means ≈ 20× fewer updates per τ_Ω than the paper had;
