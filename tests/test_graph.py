@@ -21,8 +21,8 @@ with SIGINT leaves a file that decodes.
 from __future__ import annotations
 
 import json
-import signal
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from processes import alive, children
 
 from turbswim_ros import topics
 
@@ -308,28 +309,6 @@ def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_pa
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q on SIGINT"
 
 
-def _children(pid: int) -> list[int]:
-    """Process ids whose parent is ``pid`` (from /proc)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    """Running (not gone, not a zombie nobody reaped)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
-
-
 def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_built, tmp_path):
     """SIGKILL of launch_graph forwards nothing; the nodes must still stop, and the log stay readable.
 
@@ -339,14 +318,14 @@ def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_buil
     config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20, "timeout_s": 600.0})
     process = spawn_built(launch_command(config, tmp_path / "runs", "orphaned", "--shards", "2"))
     wait_for_lockstep(process)
-    nodes = _children(process.pid)
+    nodes = children(process.pid)
     assert len(nodes) == 4, f"expected flow solver, learner and 2 swimmer processes, found {nodes}"
     process.kill()
     process.wait()
     deadline = time.monotonic() + 40.0
-    while time.monotonic() < deadline and any(_alive(pid) for pid in nodes):
+    while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
         time.sleep(0.2)
-    left = [pid for pid in nodes if _alive(pid)]
+    left = [pid for pid in nodes if alive(pid)]
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f"node processes {left} outlived their killed launcher by 40 s (graph.timeout_s = 600)"

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from processes import alive, children, command_line
 
 from turbswim_ros.core.params import ParameterError
 from turbswim_ros.sweep.aggregate import aggregate, group_points, read_point, seed_statistics
@@ -290,3 +291,36 @@ def test_a_second_runner_on_the_same_sweep_is_refused(tmp_path):
         with pytest.raises(RuntimeError, match="another sweep runner"):
             SweepRunner(sweep).run()
     assert not sweep.points_folder.exists(), "a refused runner must not touch the points"
+
+
+def test_points_stop_when_the_runner_is_killed(tmp_path):
+    """SIGKILL of `sweep run` forwards nothing; its point processes must still stop, without a marker.
+
+    Law: no point outlives its runner (each asks for SIGINT on the runner's death).
+    """
+    data = tiny_data(tmp_path, seeds=[1], swim_speed_ratios=[1.0], reorientation_ratios=[0.5],
+                     training_tau=5000.0, processes=1)
+    path = write_sweep(tmp_path, data)
+    sweep = read_sweep_file(path)
+    log = open(tmp_path / "run.log", "w")
+    process = subprocess.Popen(sweep_command("run", str(path), "--report-every", "0.5"),
+                               stdout=log, stderr=subprocess.STDOUT, env=child_env(), cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    workers: list[int] = []
+    while time.monotonic() < deadline and not workers and process.poll() is None:
+        time.sleep(0.2)
+        workers = [pid for pid in children(process.pid) if " point " in command_line(pid)]
+    assert workers, "no point process started:\n" + (tmp_path / "run.log").read_text()
+    time.sleep(2.0)                                       # the point is computing
+    process.kill()
+    process.wait()
+    log.close()
+    deadline = time.monotonic() + 40.0
+    while time.monotonic() < deadline and any(alive(pid) for pid in workers):
+        time.sleep(0.2)
+    left = [pid for pid in workers if alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"point processes {left} outlived their killed runner by 40 s"
+    assert not markers(sweep), "an interrupted point must not be marked completed"
+

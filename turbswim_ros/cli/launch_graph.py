@@ -46,7 +46,7 @@ import yaml
 from ..core.params import ParameterError
 from ..core.shard import CONTROLLERS
 from ..io import run_folder
-from ..nodes import PARENT_ENV
+from ..lifetime import PARENT_ENV
 from ..nodes.ros_params import resolve_sections, ros_parameter_file, unwrap_ros_parameters
 from .train import parse_overrides
 
@@ -200,7 +200,7 @@ class GraphProcesses:
         env = os.environ.copy()
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         env["PYTHONUNBUFFERED"] = "1"
-        env[PARENT_ENV] = str(os.getpid())       # the nodes stop if we die (nodes/runner.py)
+        env[PARENT_ENV] = str(os.getpid())       # the nodes stop if we die (turbswim_ros.lifetime)
         env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] {message}")
         for name, command in self.commands.items():
             # own session: a terminal's Ctrl-C reaches the nodes once, through us

@@ -21,11 +21,7 @@ from typing import Any
 
 import numpy as np
 
-#: Environment variable by which ``launch_graph`` tells the nodes it starts its process id
-#: (a node stops when that process dies: :func:`.runner.die_with_parent`).
-PARENT_ENV = "TURBSWIM_PARENT_PID"
-
-__all__ = ["PARENT_ENV", "array_field", "ndarray_from_field", "TYPECODES"]
+__all__ = ["array_field", "ndarray_from_field", "TYPECODES"]
 
 #: ``array.array`` typecode that rclpy uses for each numeric sequence type of a
 #: ``.msg`` field, keyed by the numpy dtype that holds the same values.

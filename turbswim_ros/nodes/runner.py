@@ -19,20 +19,15 @@ Exit status (``launch_graph`` reports it): 0 done or stopped by a signal,
 1 runtime error (timeout, lost peer), 2 invalid parameter (the message names
 the parameter and its allowed range).
 
-Orphans. A node started by ``launch_graph`` (which names itself in
-``TURBSWIM_PARENT_PID``) asks the kernel for SIGTERM when the launcher dies,
-even by SIGKILL (Linux ``PR_SET_PDEATHSIG``), so it stops at its next safe
-point instead of waiting for peers that will never come. Once a node's work
-is done, SIGINT and SIGTERM get their default action back and the exit is
-bounded by :data:`EXIT_GUARD_S` (``SIGALRM``): the Python handlers only run
-between bytecodes, and a process stuck in the DDS teardown (C++) once kept
-spinning for minutes with its SIGTERM ignored.
+Orphans (:mod:`turbswim_ros.lifetime`). A node started by ``launch_graph``
+asks the kernel for SIGTERM when the launcher dies, even by SIGKILL, so it
+stops at its next safe point instead of waiting for peers that will never
+come. Once a node's work is done, SIGINT and SIGTERM get their default action
+back and the exit is bounded (``lifetime.guard_exit``).
 """
 
 from __future__ import annotations
 
-import ctypes
-import os
 import signal
 import sys
 import time
@@ -44,7 +39,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from ..core.params import ParameterError
-from . import PARENT_ENV
+from ..lifetime import die_with_parent, guard_exit
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -52,9 +47,6 @@ EXIT_PARAMETER = 2
 
 _POLL_S = 0.05
 
-#: Seconds a node executable may take to exit once its work is done (then SIGALRM ends it).
-EXIT_GUARD_S = 30
-_PR_SET_PDEATHSIG = 1
 
 
 class GraphError(RuntimeError):
@@ -173,38 +165,6 @@ class GraphNode(Node):
         """Release what the node holds (subclasses extend)."""
 
 
-def die_with_parent() -> bool:
-    """SIGTERM to this process when its launcher dies, if ``TURBSWIM_PARENT_PID`` names one (Linux).
-
-    Returns whether the request was made. If the launcher is already gone
-    (this process was re-parented before asking), the SIGTERM is sent at once.
-    """
-    expected = os.environ.get(PARENT_ENV, "")
-    if not expected.isdigit() or not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
-            return False
-    except (OSError, AttributeError):
-        return False
-    if os.getppid() != int(expected):
-        os.kill(os.getpid(), signal.SIGTERM)
-    return True
-
-
-def guard_exit(seconds: int = EXIT_GUARD_S) -> None:
-    """From now on SIGINT/SIGTERM end the process at once, and SIGALRM ends it after ``seconds``.
-
-    For executables only, after their work is done and their files are closed:
-    the teardown of rclpy and DDS runs in C++, where Python's signal handlers
-    never run.
-    """
-    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
-        signal.signal(signum, signal.SIG_DFL)
-    signal.alarm(int(seconds))
-
-
 def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
               args: Sequence[str] | None = None) -> int:
     """A node executable's ``main``: ``--help`` (usage, no ROS started), else :func:`run_node`.
@@ -274,6 +234,5 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     return status
 
 
-__all__ = ["EXIT_ERROR", "EXIT_GUARD_S", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "GraphNode",
-           "Interrupted", "PARENT_ENV", "StopFlag", "die_with_parent", "guard_exit", "node_main",
-           "run_node"]
+__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "GraphNode", "Interrupted",
+           "StopFlag", "node_main", "run_node"]

@@ -20,7 +20,9 @@ silently mixed with the new ones.
 Parallelism: up to ``processes`` point processes at once, each started in its
 own session, so a Ctrl-C at the terminal reaches the runner only; the runner
 then sends SIGINT to every running point (they stop without writing the
-marker), waits for them, and exits with status 130. Spun-up flows are shared
+marker), waits for them, and exits with status 130. A runner killed outright
+(SIGKILL) forwards nothing; its points get a SIGINT from the kernel instead
+(:mod:`turbswim_ros.lifetime`) and stop the same way. Spun-up flows are shared
 through ``run.cache_dir``: the runner spins each distinct flow up once, under
 an exclusive lock on the cache file, before any point starts, and the point
 processes take the same lock, so no two processes ever spin up the same flow.
@@ -42,6 +44,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence, TextIO
 
+from ..lifetime import PARENT_ENV, die_with_parent
 from .grid import Point, Sweep
 
 MARKER = "completed.json"
@@ -163,6 +166,7 @@ def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO =
     --config point.yaml``, whose run folder is ``<point>/graph``. Either way the summary and the
     completed marker are written here, from the MCAP log. A SIGINT stops the run without a marker.
     """
+    die_with_parent(signal.SIGINT)   # a runner killed outright stops its points like a Ctrl-C
     folder = Path(folder)
     meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
     started = wallclock.perf_counter()
@@ -215,8 +219,8 @@ def _run_graph(folder: Path, meta: Mapping[str, Any], python: str, out: TextIO) 
     process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=folder.resolve())
     try:
         status = process.wait()
-    except KeyboardInterrupt:   # the SIGINT reached launch_graph too (same process group)
-        try:
+    except KeyboardInterrupt:   # a Ctrl-C reached launch_graph too (same process group); a SIGINT
+        try:                    # for a dead runner did not, and the kill below stops its nodes
             process.wait(timeout=STOP_GRACE_S)
         except subprocess.TimeoutExpired:
             process.kill()
@@ -324,6 +328,7 @@ class SweepRunner:
         for key in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             env.setdefault(key, threads if key == "NUMBA_NUM_THREADS" else "1")
         root = str(Path(__file__).resolve().parents[2])
+        env[PARENT_ENV] = str(os.getpid())   # points stop if the runner dies (turbswim_ros.lifetime)
         env[BASE_PYTHONPATH] = env.get("PYTHONPATH", "")
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         return env
