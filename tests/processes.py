@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 
@@ -32,3 +36,16 @@ def command_line(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
+
+
+def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: float = 40.0) -> list[int]:
+    """SIGKILL ``launcher``, wait up to ``grace`` s for ``pids`` to end; return (and SIGKILL) those left."""
+    launcher.kill()
+    launcher.wait()
+    deadline = time.monotonic() + grace
+    while time.monotonic() < deadline and any(alive(pid) for pid in pids):
+        time.sleep(0.2)
+    left = [pid for pid in pids if alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    return left

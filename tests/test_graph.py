@@ -21,7 +21,6 @@ with SIGINT leaves a file that decodes.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -31,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from processes import alive, children
+from processes import children, kill_and_list_survivors
 
 from turbswim_ros import topics
 
@@ -320,14 +319,7 @@ def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_buil
     wait_for_lockstep(process)
     nodes = children(process.pid)
     assert len(nodes) == 4, f"expected flow solver, learner and 2 swimmer processes, found {nodes}"
-    process.kill()
-    process.wait()
-    deadline = time.monotonic() + 40.0
-    while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
-        time.sleep(0.2)
-    left = [pid for pid in nodes if alive(pid)]
-    for pid in left:
-        os.kill(pid, signal.SIGKILL)
+    left = kill_and_list_survivors(process, nodes)
     assert not left, f"node processes {left} outlived their killed launcher by 40 s (graph.timeout_s = 600)"
     got, info = extract(run_built, tmp_path, tmp_path / "runs" / "orphaned")
     assert info["counts"].get(topics.STATE_CHANGES, 0) >= 2 * 40, (

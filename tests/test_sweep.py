@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from processes import alive, children, command_line
+from processes import children, command_line, kill_and_list_survivors
 
 from turbswim_ros.core.params import ParameterError
 from turbswim_ros.sweep.aggregate import aggregate, group_points, read_point, seed_statistics
@@ -312,15 +312,8 @@ def test_points_stop_when_the_runner_is_killed(tmp_path):
         workers = [pid for pid in children(process.pid) if " point " in command_line(pid)]
     assert workers, "no point process started:\n" + (tmp_path / "run.log").read_text()
     time.sleep(2.0)                                       # the point is computing
-    process.kill()
-    process.wait()
+    left = kill_and_list_survivors(process, workers)
     log.close()
-    deadline = time.monotonic() + 40.0
-    while time.monotonic() < deadline and any(alive(pid) for pid in workers):
-        time.sleep(0.2)
-    left = [pid for pid in workers if alive(pid)]
-    for pid in left:
-        os.kill(pid, signal.SIGKILL)
     assert not left, f"point processes {left} outlived their killed runner by 40 s"
     assert not markers(sweep), "an interrupted point must not be marked completed"
 
