@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 from .records import plain
 
@@ -38,14 +38,15 @@ def write_params(folder: Path, sections: Mapping[str, Mapping[str, Any]]) -> Pat
     return path
 
 
-def write_table(path: Path, rows: Iterable[Mapping[str, Any]]) -> Path:
-    """Write dict rows as CSV (columns from the first row)."""
+def write_table(path: Path, rows: Iterable[Mapping[str, Any]],
+                cell: Callable[[Any], Any] = plain) -> Path:
+    """Write dict rows as CSV (columns from the first row), each value through ``cell``."""
     rows = list(rows)
     with open(path, "w", newline="", encoding="utf-8") as handle:
         if rows:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
             writer.writeheader()
-            writer.writerows({k: plain(v) for k, v in r.items()} for r in rows)
+            writer.writerows({k: cell(v) for k, v in r.items()} for r in rows)
     return path
 
 

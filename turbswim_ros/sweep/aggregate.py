@@ -26,7 +26,6 @@ of one (variant, B̃, Ṽ_s):
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -36,6 +35,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from scipy import stats as scipy_stats
 
+from ..io.run_folder import write_table
 from ..report.summary import finite_json
 from .grid import DEFAULT_VARIANT, Sweep, read_sweep_file
 from .runner import MARKER, META_FILE
@@ -303,13 +303,7 @@ def _cell(value: Any) -> Any:
 
 def write_csv(path: Path, rows: Sequence[Any]) -> Path:
     """Dataclass rows as CSV, floats at full precision (``repr``), NaN as empty cells."""
-    dicts = [asdict(r) for r in rows]
-    with open(path, "w", newline="", encoding="utf-8") as handle:
-        if dicts:
-            writer = csv.DictWriter(handle, fieldnames=list(dicts[0]))
-            writer.writeheader()
-            writer.writerows({k: _cell(v) for k, v in d.items()} for d in dicts)
-    return path
+    return write_table(path, (asdict(r) for r in rows), cell=_cell)
 
 
 def _f(value: float, digits: int = 2) -> str:
