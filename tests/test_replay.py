@@ -24,6 +24,7 @@ import os
 import signal
 import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +137,18 @@ def start(executable: str, parameters: dict, log: Path, params_file: Path | None
                                 env=os.environ.copy())
 
 
+@contextmanager
+def stopped_at_exit(process: subprocess.Popen, listener, grace: float):
+    """On leaving: SIGINT to ``process`` if it still runs (then wait ``grace`` s), close ``listener``."""
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            process.wait(grace)
+        listener.close()
+
+
 def ros_float(value: float) -> str:
     """A float as a ``-p name:=value`` argument that ROS parses back to the same double."""
     return f"{float(value):.17f}"
@@ -146,14 +159,9 @@ def replay(context, tmp_path: Path, subscribed: dict[str, str], parameters: dict
     listener = Listener(context, subscribed)
     log = tmp_path / f"{name}.log"
     process = start("replay", {"wait_subscribers_s": 20.0, **parameters}, log)
-    try:
+    with stopped_at_exit(process, listener, 10):
         listener.spin_until(lambda: process.poll() is not None, PROCESS_TIMEOUT)
         listener.spin_until(lambda: False, 0.5)           # what is still in flight
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            process.wait(10)
-        listener.close()
     output = log.read_text()
     assert process.returncode == 0, f"replay exited {process.returncode}:\n{output[-3000:]}"
     return listener.received, output
@@ -369,14 +377,9 @@ def test_learner_resumed_from_a_log_publishes_the_recorded_q_first(recorded, con
     log = tmp_path / "learner.log"
     process = start("learner", {"resume": recorded["path"], "resume_time": ros_float(resume_time),
                                 "output_dir": tmp_path / "resumed"}, log, params)
-    try:
+    with stopped_at_exit(process, listener, 30):
         listener.spin_until(lambda: listener.received[topics.Q_MATRIX] or process.poll() is not None,
                             PROCESS_TIMEOUT)
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            process.wait(30)
-        listener.close()
     output = log.read_text()
     assert listener.received[topics.Q_MATRIX], f"the resumed learner published no Q:\n{output[-3000:]}"
     first = deserialize_message(listener.received[topics.Q_MATRIX][0][1], QMatrix)
