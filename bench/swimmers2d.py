@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> float:
     n = args.n or (256 if args.dim == 2 else 128)
     steps = args.steps or (30 if args.dim == 2 else 3)
 
-    engine = Engine({"run": {"seed": args.seed, "num_shards": 1},
+    engine = Engine({"num_shards": 1, "run": {"seed": args.seed},
                      "flow": {"dimension": args.dim, "n": n},
                      "swimmers": {"num_swimmers": args.swimmers}})
     for _ in range(3):  # warm-up: numba kernels, FFTW plans, caches

@@ -1,5 +1,6 @@
 # 2D DNS of eq. (1) with the paper's flow table (256², ν = 0.002, α = 0.05).
-# Keys are Flow.PARAMETERS names; see docs/flow.md for the forcing and its tuning.
+# Keys are Flow.parameters(2) names (the shared ones and the 2D forcing's; a key
+# of the other dimension or `length` is refused); see docs/flow.md for the forcing and its tuning.
 flow:
   dimension: 2
   n: 256

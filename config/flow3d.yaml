@@ -1,5 +1,6 @@
 # 3D DNS of eq. (2) with the paper's flow table (128³, ν = 0.002, α = 0).
-# Keys are Flow.PARAMETERS names; see docs/flow.md for the forcing and the measured statistics.
+# Keys are Flow.parameters(3) names (the shared ones and the 3D forcing's; a key
+# of the other dimension or `length` is refused); see docs/flow.md for the forcing and the measured statistics.
 flow:
   dimension: 3
   n: 128

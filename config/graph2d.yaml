@@ -8,10 +8,12 @@
 #   ros2 launch turbswim_ros graph2d.launch.py num_shards:=2
 #
 # One parameter file for every node (ROS format; nested sections become dotted
-# parameter names, e.g. flow.n). The sections run/flow/swimmers/states/learning
-# are those of the in-process engine's run files (python -m turbswim_ros.cli.train
-# takes them too); graph holds the node graph's own settings
-# (turbswim_ros/nodes/ros_params.py, docs/protocol.md).
+# parameter names, e.g. flow.n), and for the in-process engine too
+# (python -m turbswim_ros.cli.train takes this file). num_shards is the number of
+# swimmer shards: the graph's swimmer nodes, or the engine's in-process shards
+# (results do not depend on it); graph holds the node graph's own settings. Every
+# name is declared in turbswim_ros/core/run_file.py (docs/protocol.md); an unknown
+# one is an error.
 /**:
   ros__parameters:
     num_shards: 2

@@ -1,10 +1,13 @@
-"""The physics/learning core and the log I/O never depend on ROS 2.
+"""Everything but the nodes runs without ROS 2.
 
-docs/architecture.md: ``turbswim_ros/core`` and ``turbswim_ros/io`` are plain
-numpy/scipy (and mcap), usable without rclpy; only ``turbswim_ros/nodes``
-talks to ROS. Two checks per module: its source names no rclpy import
-(also not inside a function), and importing it in a fresh interpreter does
-not load rclpy transitively.
+docs/architecture.md: only ``turbswim_ros/nodes`` talks to ROS; every other
+module of the package (``core``, ``io``, ``report``, ``sweep``, ``cli``, the
+top-level modules, and any package added later, e.g. ``envs``) is plain
+numpy/scipy (and mcap), usable without rclpy. The modules are found by walking
+the source tree, so a new package is covered without editing this file. Two
+checks per module: its source names no rclpy import (also not inside a
+function), and importing it in a fresh interpreter does not load rclpy
+transitively.
 """
 
 from __future__ import annotations
@@ -19,20 +22,21 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-ROS_FREE_PACKAGES = ("core", "io")
+PACKAGE_DIR = REPO_ROOT / "turbswim_ros"
+ROS_PACKAGES = ("nodes",)
+"""The only sub-packages that may import rclpy."""
 
 
 def ros_free_modules() -> list[tuple[str, Path]]:
-    """(dotted module name, file) of every module under the ROS-free packages that exist."""
+    """(dotted module name, file) of every module of the package outside :data:`ROS_PACKAGES`."""
     modules = []
-    for package in ROS_FREE_PACKAGES:
-        folder = REPO_ROOT / "turbswim_ros" / package
-        for path in sorted(folder.rglob("*.py")) if folder.is_dir() else []:
-            if "__pycache__" in path.parts:
-                continue
-            parts = path.relative_to(REPO_ROOT).with_suffix("").parts
-            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-            modules.append((name, path))
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        inside = path.relative_to(PACKAGE_DIR).parts
+        if "__pycache__" in path.parts or (len(inside) > 1 and inside[0] in ROS_PACKAGES):
+            continue
+        parts = path.relative_to(REPO_ROOT).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        modules.append((name, path))
     return modules
 
 
@@ -57,8 +61,12 @@ def rclpy_imports(source: str) -> list[str]:
     return found
 
 
-def test_the_ros_free_packages_exist():
-    assert any(name == "turbswim_ros.core" for name in IDS), "turbswim_ros/core/__init__.py is missing"
+def test_the_walk_covers_every_package_but_the_nodes():
+    packages = {name.split(".")[1] for name in IDS if name.count(".") >= 1}
+    for package in ("core", "io", "report", "sweep", "cli", "topics"):
+        assert package in packages, f"turbswim_ros.{package} is missing from the ROS-free modules"
+    assert "turbswim_ros" in IDS, "the package's own __init__ must be ROS-free too"
+    assert not any(name.startswith("turbswim_ros.nodes") for name in IDS), "nodes/ may use rclpy"
 
 
 @pytest.mark.parametrize("name,path", MODULES, ids=IDS)

@@ -11,7 +11,8 @@ from turbswim_ros.core.params import ParameterError
 
 def config(seed: int = 7, *, shards: int = 1, **learning) -> dict:
     return {
-        "run": {"seed": seed, "num_shards": shards, "diagnostics_interval": 50},
+        "num_shards": shards,
+        "run": {"seed": seed, "diagnostics_interval": 50},
         "flow": {"n": 32, "nu": 0.01, "forcing_k_min": 2.0, "forcing_k_max": 4.0},
         "swimmers": {"num_swimmers": 120, "swim_speed_ratio": 1.5, "reorientation_ratio": 0.2},
         "learning": {"epsilon": 0.2, **learning},
@@ -60,16 +61,29 @@ def test_results_do_not_depend_on_the_number_of_in_process_shards():
 
 def test_exactly_one_update_per_iteration_with_state_changes():
     engine = run(config(), 200)
-    with_changes = [r.step for r in engine.records if len(r.state_changes)]
-    updates = history(engine)["step"]
-    assert list(updates) == with_changes, (
+    with_changes = [r for r in engine.records if len(r.state_changes)]
+    without = [r.step for r in engine.records if not len(r.state_changes)]
+    crowded = [r for r in with_changes if len(r.state_changes) > 1]
+    assert len(with_changes) >= 20 and len(crowded) >= 20, (
+        f"the run must have iterations with (several) state changes to test the arbitration: "
+        f"{len(with_changes)} with changes, {len(crowded)} with more than one")
+    assert without, "the run must also have iterations without state changes (no update there)"
+    updates = history(engine)
+    assert list(updates["step"]) == [r.step for r in with_changes], (
         "arbitration: exactly one Bellman update in each iteration that has state changes, none otherwise")
+    for record, swimmer in zip(with_changes, updates["swimmer_id"]):
+        assert swimmer in record.state_changes.swimmer_id, (
+            f"iteration {record.step}: the update must apply one of that iteration's state changes")
 
 
 def test_all_rule_applies_every_state_change():
     engine = run(config(update_rule="all"), 120)
-    expected = sum(len(r.state_changes) for r in engine.records)
-    assert len(history(engine)["step"]) == expected
+    per_step = {r.step: len(r.state_changes) for r in engine.records if len(r.state_changes)}
+    assert sum(per_step.values()) >= 20 and sum(per_step.values()) > len(per_step), (
+        "the run must have iterations with several state changes, or 'all' equals one per iteration")
+    steps, counts = np.unique(history(engine)["step"], return_counts=True)
+    assert dict(zip(steps.tolist(), counts.tolist())) == per_step, (
+        "update rule 'all': one Bellman update per state change, in the iteration that sensed it")
 
 
 def test_actions_use_the_q_matrix_of_earlier_iterations():

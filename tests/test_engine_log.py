@@ -30,8 +30,9 @@ from turbswim_ros.io.records import (NO_STATE, arrivals_record, clock_record, fl
 
 REPO = Path(__file__).resolve().parents[1]
 STEPS = 300
-INTERVALS = {"diagnostics_interval": 20, "snapshot_interval": 50, "swimmer_state_interval": 10}
 DECIMATION = 2
+GRAPH = {"snapshot_interval": 50, "swimmer_states_interval": 10, "log_clock_interval": 10,
+         "snapshot_decimation": DECIMATION, "status_interval": 100}
 
 
 def run_config() -> dict:
@@ -40,6 +41,7 @@ def run_config() -> dict:
         "flow": {"dimension": 2, "n": 32, "dt_max": 0.02},
         "swimmers": {"num_swimmers": 200, "release_distance": 0.15, "target_radius": 0.04},
         "learning": {"epsilon": 0.1, "learning_rate": 0.1},
+        "graph": dict(GRAPH),
     }
 
 
@@ -49,15 +51,20 @@ def recorded(tmp_path_factory):
     path = tmp_path_factory.mktemp("engine_log") / "run.mcap"
     engine = Engine(run_config())
     q_initial = engine.learner.q.copy()
+    shard = engine.shards[0]
+    start = {"time": engine.flow.time, "vorticity": engine.flow.vorticity().copy(),
+             "diagnostics": engine.flow.diagnostics(), "dt": engine.flow.cfl_dt(),
+             "position": np.concatenate([p.position for p in shard.populations]),
+             "state": shard.state.copy()}
     q_after: list[tuple[int, np.ndarray, object]] = []
-    with EngineRecorder(path, engine, decimation=DECIMATION, chunk_size=1 << 14, **INTERVALS) as recorder:
+    with EngineRecorder(path, engine, chunk_size=1 << 14) as recorder:
         for i in range(STEPS):
             record = engine.step()
             recorder.record(record, final=i == STEPS - 1)
             if len(record.applied):
                 q_after.append((record.step, engine.learner.q.copy(), record.applied))
     return {"path": path, "engine": engine, "q_initial": q_initial, "q_after": q_after,
-            "counts": recorder.counts}
+            "counts": recorder.counts, "start": start}
 
 
 def decoded(path: Path, topic: str | None = None) -> list[tuple[str, object, object]]:
@@ -160,10 +167,10 @@ def test_every_timestamp_is_the_simulation_time(recorded):
             if hasattr(ros_msg, "time"):
                 assert abs(message.log_time * 1e-9 - ros_msg.time) <= 1e-9, \
                     f"{topic}: the stamp is the message's simulation time to 1 ns"
-    engine = recorded["engine"]
     clock = [message.log_time for topic, message, _ in everything if topic == topics.CLOCK]
-    assert clock[-1] == log_times[-1] and abs(clock[-1] * 1e-9 - engine.flow.time) <= 1e-9, \
-        "the last /clock is the end of the run, the file's last time"
+    step_times = {m.step: message.log_time for topic, message, m in everything if topic == topics.STATE_CHANGES}
+    assert clock == [step_times[n] for n in range(0, STEPS, GRAPH["log_clock_interval"])], \
+        "/clock: the time t_n of every log_clock_interval-th iteration n < N (the logging policy)"
 
 
 def test_state_changes_announce_the_arrivals_and_the_final_iteration(recorded):
@@ -240,32 +247,39 @@ def test_parameters_are_metadata_and_a_topic_and_equal_the_resolved_ones(recorde
     assert want["reference_statistics"]["tau_omega"] == engine.tau_omega
 
 
-def test_last_records_are_the_engine_state_at_the_end(recorded):
-    engine = recorded["engine"]
-    n = engine.step_index
-    assert all(n % v == 0 for v in INTERVALS.values()), "the run ends on a step that records everything"
-    states = [m for _, _, m in decoded(recorded["path"], topics.SWIMMER_STATES)][-1]
-    shard = engine.shards[0]
-    assert states.step == n and states.time == engine.flow.time
-    population = np.frombuffer(states.population, np.uint8)
+def test_first_records_are_the_engine_state_at_the_start(recorded):
+    start, engine = recorded["start"], recorded["engine"]
+    states = [m for _, _, m in decoded(recorded["path"], topics.SWIMMER_STATES)]
+    assert [m.step for m in states] == list(range(0, STEPS, GRAPH["swimmer_states_interval"])), \
+        "swimmer states of every swimmer_states_interval-th iteration (the logging policy)"
+    first, shard = states[0], engine.shards[0]
+    assert first.step == 0 and first.time == start["time"]
+    population = np.frombuffer(first.population, np.uint8)
     np.testing.assert_array_equal(np.bincount(population), [shard.num_local] * 3,
                                   err_msg="masters, slaves and naive swimmers are all logged")
-    position = np.reshape(states.position, (-1, 2))
-    np.testing.assert_array_equal(position, np.concatenate([p.position for p in shard.populations]),
-                                  err_msg="logged positions are the swimmers' positions")
-    np.testing.assert_array_equal(np.asarray(states.state[:shard.num_local]),
-                                  np.where(shard.state < 0, NO_STATE, shard.state))
-    snapshot = [m for _, _, m in decoded(recorded["path"], topics.VORTICITY_SNAPSHOT)][-1]
-    assert snapshot.step == n and snapshot.decimation == DECIMATION and snapshot.slice == "full"
+    np.testing.assert_array_equal(np.reshape(first.position, (-1, 2)), start["position"],
+                                  err_msg="logged positions are the swimmers' positions X_n")
+    np.testing.assert_array_equal(np.asarray(first.state[:shard.num_local]),
+                                  np.where(start["state"] < 0, NO_STATE, start["state"]))
+    snapshots = [m for _, _, m in decoded(recorded["path"], topics.VORTICITY_SNAPSHOT)]
+    assert [m.step for m in snapshots] == list(range(0, STEPS, GRAPH["snapshot_interval"]))
+    snapshot = snapshots[0]
+    assert snapshot.decimation == DECIMATION and snapshot.slice == "full"
     field = np.reshape(np.asarray(snapshot.data, np.float32), tuple(snapshot.shape))
-    np.testing.assert_array_equal(field, engine.flow.vorticity()[::DECIMATION, ::DECIMATION].astype(np.float32),
+    np.testing.assert_array_equal(field, start["vorticity"][::DECIMATION, ::DECIMATION].astype(np.float32),
                                   err_msg="the snapshot is the decimated ω field, axis order (x, y)")
-    diag = [m for _, _, m in decoded(recorded["path"], topics.FLOW_DIAGNOSTICS)][-1]
-    want = engine.flow.diagnostics()
+    diagnostics = [m for _, _, m in decoded(recorded["path"], topics.FLOW_DIAGNOSTICS)]
+    assert [m.step for m in diagnostics] == list(range(0, STEPS, 20)), "every run.diagnostics_interval"
+    diag = diagnostics[0]
     for key in ("energy", "u_rms", "omega_rms", "reynolds_lambda"):
-        assert getattr(diag, key) == want[key], f"logged {key} is the flow's diagnostic"
-    assert diag.dt == engine.flow.cfl_dt(), "FlowDiagnostics.dt is the step the flow takes next"
+        assert getattr(diag, key) == start["diagnostics"][key], f"logged {key} is the flow's diagnostic"
+    assert diag.dt == start["dt"], "FlowDiagnostics.dt is the step the flow takes next"
     assert abs(sum(diag.energy_spectrum) - diag.energy) <= 1e-12 * diag.energy, "Σ_k E(k) = energy"
+    status = [m for _, _, m in decoded(recorded["path"], topics.SHARD_STATUS)]
+    assert [m.step for m in status] == [99, 199, 299], "shard status every status_interval and at the end"
+    changes = [m for _, _, m in decoded(recorded["path"], topics.STATE_CHANGES)]
+    assert status[-1].state_changes == sum(len(m.swimmer_id) for m in changes), \
+        "the status counts every state change the shard reported"
 
 
 def test_recording_does_not_change_the_run(recorded):
@@ -284,11 +298,15 @@ def test_the_finished_file_reads_back_complete(recorded):
     assert {name: t.message_count for name, t in info.topics.items()} == recorded["counts"]
 
 
-def test_invalid_interval_is_rejected_before_a_file_is_made(tmp_path):
-    engine = Engine({**run_config(), "swimmers": {"num_swimmers": 4}})
-    with pytest.raises(ValueError, match="snapshot_interval"):
-        EngineRecorder(tmp_path / "x.mcap", engine, snapshot_interval=0)
-    assert not (tmp_path / "x.mcap").exists()
+def test_invalid_interval_is_rejected_and_zero_switches_a_record_off(tmp_path):
+    from turbswim_ros.core.params import ParameterError
+
+    with pytest.raises(ParameterError, match="graph.snapshot_interval"):
+        Engine({**run_config(), "graph": {"snapshot_interval": -1}})
+    engine = Engine({**run_config(), "swimmers": {"num_swimmers": 4}, "graph": {"snapshot_interval": 0}})
+    with EngineRecorder(tmp_path / "x.mcap", engine) as recorder:
+        recorder.run(steps=3)
+    assert recorder.counts.get(topics.VORTICITY_SNAPSHOT, 0) == 0, "snapshot_interval 0: no snapshots"
 
 
 def test_train_writes_run_mcap_with_the_arrivals_of_its_run_folder(tmp_path):
@@ -330,8 +348,7 @@ def test_numpy_cdr_encoder_writes_the_bytes_of_mcap_ros2s_serializer(recorded):
     with mcap-ros2-support's dynamic serializer (the reference), up to the 4-byte DDS padding."""
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from turbswim_ros.io.cdr import NumpyCdrEncoder
-    from turbswim_ros.io.mcap_read import NumpyCdrDecoder
+    from turbswim_ros.io.cdr import NumpyCdrDecoder, NumpyCdrEncoder
 
     seen: dict[str, int] = {}
     codecs: dict[str, tuple] = {}

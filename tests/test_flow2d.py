@@ -1,8 +1,10 @@
 """2D DNS (eq. 1): decay law, conservation by the nonlinear term, incompressibility,
-forcing power, energy budget, seeds, save/load, and the paper's R_λ (slow)."""
+forcing power, energy budget, seeds, save/load, the 2D equation's own parameters,
+and the paper's R_λ (slow)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -10,7 +12,8 @@ import pytest
 
 from turbswim_ros.core.flow import Flow
 from turbswim_ros.core.forcing import BandOUForcing
-from turbswim_ros.core.grid import SpectralGrid
+from turbswim_ros.core.grid import BOX_LENGTH, SpectralGrid
+from turbswim_ros.core.params import ParameterError
 
 UNFORCED = {"n": 32, "forcing_power": 0.0}
 
@@ -40,7 +43,7 @@ def test_nonlinear_term_conserves_energy_and_enstrophy():
     flow = Flow(UNFORCED)
     g, eq = flow.grid, flow.equation
     w = _random_dealiased_state(flow)
-    tendency = eq.nonlinear(w, 0.0, np.empty_like(w))
+    tendency = eq.explicit_terms(w, 0.0, np.empty_like(w))
     weight = g.weight
     energy_rate = np.sum(weight * (np.conj(w * g.inv_k2) * tendency).real)
     enstrophy_rate = np.sum(weight * (np.conj(w) * tendency).real)
@@ -193,6 +196,56 @@ def test_small_forced_flow_reaches_a_finite_forced_state():
     assert all(math.isfinite(v) for v in stats.values()), "a forced run must stay finite"
     assert stats["injection_rate"] > 0, "the random forcing must inject energy on average"
     assert 0.2 < stats["u_rms"] < 5, f"u_rms = {stats['u_rms']:.3g} out of a plausible range"
+
+
+def test_a_3d_key_in_a_2d_flow_section_is_rejected_naming_it():
+    with pytest.raises(ParameterError, match=r"parameter 'injection_rate' is invalid: it belongs to the 3D "
+                       r"equation; this flow has dimension 2 \(2D keys: forcing_k_min, forcing_k_max, "):
+        Flow.resolve_parameters({"n": 32, "injection_rate": 0.004})
+    assert "injection_rate" not in Flow.resolve_parameters({}), \
+        "a 2D flow's parameters are the shared keys and the 2D equation's own, not the 3D forcing's"
+
+
+def test_length_is_refused_the_box_side_is_fixed_at_two_pi():
+    with pytest.raises(ParameterError, match=r"parameter 'length' = .* is invalid: the box side is fixed at L = 2π"):
+        Flow({"n": 32, "length": 2 * math.pi})
+    flow = Flow({"n": 32})
+    assert flow.length == flow.grid.length == BOX_LENGTH == 2 * math.pi and flow.grid.dx == BOX_LENGTH / 32, \
+        "the periodic box is [0, 2π)² with Δx = 2π/n"
+
+
+def test_unknown_key_is_rejected_with_the_allowed_names():
+    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) in section 'flow': visocity; "
+                       r"known: .*forcing_power.*\bnu\b"):
+        Flow({"n": 32, "visocity": 0.01})
+
+
+def _rewrite_saved_params(path, **extra) -> None:
+    """Add keys to the parameters of a saved flow, as older versions wrote them."""
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["params"] = json.dumps({**json.loads(str(arrays["params"])), **extra})
+    np.savez(path, **arrays)
+
+
+def test_load_drops_length_and_3d_keys_of_an_older_file_but_refuses_them_as_overrides(tmp_path):
+    flow = Flow({"n": 32, "seed": 2})
+    for _ in range(4):
+        flow.step()
+    path = tmp_path / "old.npz"
+    flow.save(path)
+    _rewrite_saved_params(path, length=2 * math.pi, injection_rate=0.004, injection_k_max=3.0)
+    loaded = Flow.load(path)
+    assert "length" not in loaded.params and "injection_rate" not in loaded.params, \
+        "a saved flow's obsolete keys (length, the other dimension's) are dropped on load"
+    for _ in range(4):
+        flow.step()
+        loaded.step()
+    assert np.array_equal(loaded.state_hat, flow.state_hat), "an older file must still continue bitwise"
+    with pytest.raises(ParameterError, match="'length'.*fixed at L = 2π"):
+        Flow.load(path, overrides={"length": 2 * math.pi})
+    with pytest.raises(ParameterError, match="'injection_k_max'.*belongs to the 3D equation"):
+        Flow.load(path, overrides={"injection_k_max": 3.0})
 
 
 @pytest.mark.slow

@@ -1,5 +1,6 @@
 """3D DNS (eq. 2): ABC decay, conservation of energy and helicity, incompressibility,
-constant-power forcing, seeds, save/load with the Adams–Bashforth history."""
+constant-power forcing, energy budget, seeds, save/load with the Adams–Bashforth history,
+the 3D equation's own parameters."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import numpy as np
 import pytest
 
 from turbswim_ros.core.flow import Flow
+from turbswim_ros.core.flow3d import Velocity3D
+from turbswim_ros.core.params import ParameterError
 
 SMALL = {"dimension": 3, "n": 16}
 
@@ -43,7 +46,7 @@ def test_nonlinear_term_conserves_energy_and_helicity():
     g, eq = flow.grid, flow.equation
     u = eq.state_from_velocity_hat(np.fft.rfftn(rng.standard_normal((3, 16, 16, 16)), axes=(1, 2, 3)))
     w = eq.vorticity_hat(u)
-    tendency = eq.nonlinear(u, 0.0, np.empty_like(u))
+    tendency = eq.explicit_terms(u, 0.0, np.empty_like(u))
     weight = g.weight
     energy_rate = np.sum(weight * np.sum((u.conj() * tendency).real, axis=0))
     helicity_rate = np.sum(weight * np.sum((w.conj() * tendency).real, axis=0))  # dH/dt = 2⟨ω·N⟩
@@ -68,9 +71,19 @@ def test_forced_flow_is_divergence_free_and_injects_exactly_epsilon():
     force = np.zeros_like(u)
     flow.forcing.add_to(force, u)
     work = np.sum(g.weight * np.sum((u.conj() * force).real, axis=0)) / g.normalisation**2
-    assert work == pytest.approx(eps, rel=1e-12) and flow.diagnostics()["injection_rate"] == eps, \
-        "constant-power forcing must inject exactly ε: ⟨u·f⟩ = ε"
+    assert work == pytest.approx(eps, rel=1e-12), "constant-power forcing must inject exactly ε: ⟨u·f⟩ = ε"
     assert np.all(force[:, g.k2 > 3.0**2 + 1e-9] == 0), "forcing only at large scales |k| <= k_f"
+    # the force the scheme integrates: the explicit terms minus those of the unforced equation,
+    # and its work ⟨u·f⟩ measured on the collocation points
+    eq = flow.equation
+    forced = eq.explicit_terms(u, flow.time, np.empty_like(u))
+    unforced = Velocity3D(g, eq.nu, eq.alpha).explicit_terms(u, flow.time, np.empty_like(u))
+    f = np.fft.irfftn(forced - unforced, s=g.physical_shape, axes=(1, 2, 3))
+    measured = float(np.mean(np.sum(flow.velocity() * f, axis=0)))
+    assert measured == pytest.approx(eps, rel=1e-10), \
+        f"the explicit terms must inject ε: ⟨u·f⟩ on the grid = {measured:.12g}, ε = {eps}"
+    assert flow.diagnostics()["injection_rate"] == pytest.approx(measured, rel=1e-10), \
+        "the injection_rate diagnostic must be the measured ⟨u·f⟩"
 
 
 def test_sampling_fields_are_velocity_and_vorticity():
@@ -101,11 +114,40 @@ def test_default_3d_parameters_follow_the_paper_table():
     params = Flow.resolve_parameters({"dimension": 3})
     assert params["n"] == 128 and params["alpha"] == 0.0 and params["nu"] == 0.002, \
         "3D defaults: 128³, ν = 0.002, α = 0 (paper's table)"
+    declared = {p.name: p.default for p in Flow.parameters(3)}
+    assert set(params) == set(declared) and declared["cfl"] == 0.3 and "forcing_power" not in declared, \
+        "Flow.parameters(3) declares exactly what a 3D flow resolves, with the 3D defaults"
     assert Flow(SMALL).scheme_name == "etd_ab2", "3D uses the exponential Adams–Bashforth scheme"
 
 
-def test_small_forced_3d_flow_stays_finite():
+def test_small_forced_3d_flow_stays_finite_and_obeys_the_energy_budget():
+    """dE/dt = ε − 2νZ − 2αE, integrated by the trapezoid rule over the run's steps: a second-order
+    scheme leaves a residual of relative size O((dt·ω_rms)²) of the dissipated energy."""
     flow = Flow({"dimension": 3, "n": 32, "nu": 0.01, "injection_rate": 0.1})
-    stats = flow.measure_reference_statistics(1.0, every=5)
+    rate = lambda d: d["injection_rate"] - d["dissipation_viscous"] - d["dissipation_friction"]  # noqa: E731
+    previous, e0 = flow.diagnostics(), flow.diagnostics()["energy"]
+    budget, dissipated, worst = 0.0, 0.0, 0.0
+
+    def integrate(f: Flow) -> None:
+        nonlocal previous, budget, dissipated, worst
+        d, dt = f.diagnostics(), f.last_dt
+        budget += 0.5 * dt * (rate(previous) + rate(d))
+        dissipated += 0.5 * dt * (previous["dissipation_viscous"] + d["dissipation_viscous"])
+        worst = max(worst, dt * d["omega_rms"])
+        previous = d
+
+    stats = flow.measure_reference_statistics(1.0, every=5, callback=integrate)
     assert all(math.isfinite(v) for v in stats.values()), "a forced 3D run must stay finite"
-    assert stats["injection_rate"] == pytest.approx(0.1), "the injection rate is the parameter ε"
+    change = previous["energy"] - e0
+    tolerance = worst**2 * dissipated
+    assert abs(change - budget) < tolerance, \
+        (f"energy budget: ΔE = {change:.6f} must equal ∫(ε − 2νZ − 2αE)dt = {budget:.6f} "
+         f"within (dt·ω_rms)²·∫2νZ dt = {tolerance:.2e}")
+
+
+def test_a_2d_key_in_a_3d_flow_section_is_rejected_naming_it():
+    with pytest.raises(ParameterError, match=r"parameter 'forcing_power' is invalid: it belongs to the 2D "
+                       r"equation; this flow has dimension 3 \(3D keys: injection_rate, injection_k_max\)"):
+        Flow({**SMALL, "forcing_power": 0.0})
+    with pytest.raises(ParameterError, match="'initial_condition' = 'abc' is invalid"):
+        Flow({"n": 16, "initial_condition": "abc"})  # ABC is a 3D flow

@@ -247,6 +247,74 @@ def test_two_shard_graph_equals_engine_and_logs_every_topic(run_built, ros_built
     assert (folder / "params.yaml").is_file() and (folder / "ros_params.yaml").is_file()
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q at the end"
 
+    # The engine, recorded, writes the same log (one iteration, one logging policy).
+    from turbswim_ros.core.engine import Engine
+    from turbswim_ros.io.engine_log import EngineRecorder
+
+    config = {key: dict(value) for key, value in BASE.items()}
+    config["graph"] = dict(GRAPH)
+    config["num_shards"] = 2
+    engine_log = tmp_path / "engine.mcap"
+    with EngineRecorder(engine_log, Engine(config)) as recorder:
+        recorder.run(steps=STEPS)
+    assert_logs_hold_the_same_messages(folder / "graph.mcap", engine_log)
+
+
+def graph_only(topic: str) -> bool:
+    """Topics only the graph logs (docs/mcap.md): the sample traffic between flow solver and shards."""
+    return topic == topics.SAMPLE_REQUESTS or any(
+        topic in (topics.flow_samples(k), topics.control_observation(k), topics.control_action(k))
+        for k in range(8))
+
+
+def _by_topic(path: Path) -> dict[str, list]:
+    """Decoded messages per topic, in a shard-order-free order: (log time, shard, step)."""
+    from turbswim_ros.io.mcap_read import read_messages
+
+    out: dict[str, list] = {}
+    for m in read_messages(path):
+        out.setdefault(m.topic, []).append(m)
+    key = lambda m: (m.log_time_ns, getattr(m.decoded, "shard_id", 0), getattr(m.decoded, "step", 0))  # noqa: E731
+    return {topic: sorted(messages, key=key) for topic, messages in out.items()}
+
+
+def _same(a, b, where: str) -> None:
+    """Field by field equality of two decoded messages (numpy arrays bitwise)."""
+    fields = vars(a) if hasattr(a, "__dict__") else a
+    for name, value in fields.items():
+        other = getattr(b, name)
+        if hasattr(value, "__dict__"):
+            _same(value, other, f"{where}.{name}")
+        elif isinstance(value, np.ndarray) or isinstance(other, np.ndarray):
+            assert np.array_equal(np.asarray(value), np.asarray(other)), f"{where}.{name} differs"
+        else:
+            assert value == other, f"{where}.{name}: graph {value!r}, engine {other!r}"
+
+
+def assert_logs_hold_the_same_messages(graph_log: Path, engine_log: Path) -> None:
+    """One logging policy: same topics, counts and decoded contents (parameters: the sections' records)."""
+    from turbswim_ros.io.records import parameters_from_record
+
+    graph, engine = _by_topic(graph_log), _by_topic(engine_log)
+    graph_topics = {t for t in graph if not graph_only(t)}
+    assert graph_topics == set(engine), (f"topics differ: graph only {sorted(graph_topics - set(engine))}, "
+                                         f"engine only {sorted(set(engine) - graph_topics)}")
+    for topic in sorted(set(engine) - {topics.PARAMETERS}):
+        assert len(graph[topic]) == len(engine[topic]), (
+            f"{topic}: graph logged {len(graph[topic])} messages, engine {len(engine[topic])}: "
+            "the two writers do not follow one logging policy")
+        for k, (g, e) in enumerate(zip(graph[topic], engine[topic])):
+            assert g.log_time_ns == e.log_time_ns, f"{topic}[{k}]: log time differs"
+            _same(g.decoded, e.decoded, f"{topic}[{k}]")
+    # parameters: the graph adds one record per node; the sections' records and the reference are the engine's
+    sections = lambda log: {node: values for m in log[topics.PARAMETERS]  # noqa: E731
+                            for node, values in parameters_from_record(m.decoded.data).items()}
+    g, e = sections(graph), sections(engine)
+    for node in e:
+        assert node in g, f"parameters: the graph log lacks the record {node}"
+        if node != "flow":                  # the flow solver resolves run.flow_state (same values here)
+            assert g[node] == e[node], f"parameters of {node} differ between the logs"
+
 
 @pytest.mark.parametrize("shards", [1, 4])
 def test_results_do_not_depend_on_the_number_of_shards(run_built, ros_built, tmp_path, reference, shards):

@@ -46,7 +46,8 @@ from turbswim_ros.io import (
     schema_text,
     summary,
 )
-from turbswim_ros.io.mcap_read import McapLog, NumpyCdrDecoder
+from turbswim_ros.io.cdr import NumpyCdrDecoder
+from turbswim_ros.io.mcap_read import McapLog
 from turbswim_ros.io.msg_schema import (
     DELIMITER,
     MessageDefinitionError,

@@ -20,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from turbswim_ros import topics
 
 from turbswim_ros.cli.report import main as report_main
 from turbswim_ros.core.engine import Engine
-from turbswim_ros.core.statistics import MASTER, NAIVE, mean_with_confidence
+from turbswim_ros.core.statistics import MASTER, NAIVE
 from turbswim_ros.io.engine_log import EngineRecorder
 from turbswim_ros.report import RefusedFile, load_run
 from turbswim_ros.report.figures import FIGURE_FILES
@@ -58,6 +59,16 @@ def report(recorded):
     code = report_main([str(recorded["path"]), "--out", str(out), "--delta", "10", "--steady-from", "0.5",
                         "--quiet"])
     return {"code": code, "out": out, "summary": json.loads((out / "summary.json").read_text())}
+
+
+def student_t_interval_95(T: np.ndarray) -> tuple[float, float, float]:
+    """(⟨T⟩, low, high) written out here, not through the summary's own ``mean_with_confidence``:
+    ⟨T⟩ ± t_{0.975, n-1} · s / √n with s² = Σ (T - ⟨T⟩)² / (n - 1)."""
+    n = T.size
+    mean = T.sum() / n
+    s = np.sqrt(((T - mean) ** 2).sum() / (n - 1))
+    half = stats.t.ppf(0.975, n - 1) * s / np.sqrt(n)
+    return float(mean), float(mean - half), float(mean + half)
 
 
 def png_pixels(path: Path) -> np.ndarray:
@@ -96,7 +107,7 @@ def test_summary_numbers_equal_the_statistics_of_the_engine_arrivals(recorded, r
     for name, code in (("smart", MASTER), ("naive", NAIVE)):
         mask = (log.population == code) & (log.arrival_time >= t_start)
         T = log.travel_time[mask]
-        mean, low, high = mean_with_confidence(T, 0.95)
+        mean, low, high = student_t_interval_95(T)
         row = summary[name]
         assert row["arrivals"] == T.size > 10, f"{name}: number of arrivals in the steady window"
         assert row["arrivals_total"] == int((log.population == code).sum())

@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from turbswim_ros.core.params import ParameterError
+from turbswim_ros.core import qlearning
+from turbswim_ros.core.params import ParameterError, resolve
 from turbswim_ros.core.qlearning import StateChanges
-from turbswim_ros.core.shard import MASTER, NAIVE, SwimmerShard
+from turbswim_ros.core.shard import MASTER, NAIVE, PARAMETERS, SwimmerShard, shard_bounds
 from turbswim_ros.core.states import state_space
 
 L = 2.0 * np.pi
@@ -138,12 +139,75 @@ def test_external_naive_directions_reproduce_the_internal_naive_controller():
 def test_invalid_parameters_are_rejected_with_name_and_range():
     with pytest.raises(ParameterError, match="swim_speed_ratio"):
         make_shard(swim_speed_ratio=-1.0)
-    with pytest.raises(ParameterError, match="controller"):
-        make_shard(controller="clever")
     with pytest.raises(ParameterError, match="shard_id"):
         make_shard(shard_id=3, num_shards=3)
+
+
+def test_invalid_section_values_are_rejected_where_the_configuration_is_resolved():
+    """The shard takes resolved values; the swimmers and learning sections are checked once, by
+    :func:`core.params.resolve`, with the parameter's name and range."""
+    with pytest.raises(ParameterError, match="controller"):
+        resolve(PARAMETERS, {"controller": "clever"}, section="swimmers")
     with pytest.raises(ParameterError, match="epsilon"):
-        make_shard(epsilon=1.5)
+        resolve(qlearning.PARAMETERS, {"epsilon": 1.5}, section="learning")
+    with pytest.raises(ParameterError, match="tie_break"):
+        resolve(qlearning.PARAMETERS, {"tie_break": "first"}, section="learning")
+
+
+def test_a_resolved_parameter_set_and_its_plain_mapping_build_the_same_shard():
+    """Law: a shard fills in the defaults only, so a resolved set and the bare values it came from
+    give bitwise the same swimmers."""
+    given = {"num_swimmers": 40, "controller": "adversarial_q", "reorientation_ratio": 0.25}
+    shards = [SwimmerShard(p, state_space(2), dim=2, length=L, seed=9, u_rms=1.0, omega_rms=1.0,
+                           epsilon=0.2, tie_break="lowest")
+              for p in (given, resolve(PARAMETERS, given, section="swimmers"))]
+    assert shards[0].params.as_dict() == shards[1].params.as_dict()
+    assert shards[0].reorientation_time == 0.25 and shards[0].params.target_radius == 1.0 / 50.0
+    q = np.random.default_rng(4).normal(size=(12, 4))
+    first, second = run(shards[:1], 50, q), run(shards[1:], 50, q)
+    assert all(np.array_equal(a.reward, b.reward) for (a, _), (b, _) in zip(first, second))
+    assert np.array_equal(shards[0].master.position, shards[1].master.position)
+
+
+def test_shard_bounds_split_the_ids_into_near_equal_contiguous_slices():
+    bounds = shard_bounds(41, 4)
+    assert bounds.tolist() == [0, 10, 20, 31, 41] and bounds.dtype == np.int64
+    shards = [make_shard(k, 4, num_swimmers=41) for k in range(4)]
+    for k, shard in enumerate(shards):
+        assert shard.master.ids.tolist() == list(range(bounds[k], bounds[k + 1])), (
+            f"shard {k} must own the global ids [bounds[k], bounds[k+1])")
+    assert shard_bounds(5, 5).tolist() == list(range(6)) and shard_bounds(3, 1).tolist() == [0, 3]
+
+
+def _first_master_arrival(terminal_update: bool) -> StateChanges:
+    """Still fluid, B = 0, naive: the masters swim straight at their targets; the iteration of the
+    first master arrival."""
+    shard = make_shard(controller="naive", num_swimmers=6, reorientation_ratio=0.0,
+                       terminal_update=terminal_update)
+    dt = 2e-3
+    for step in range(2500):
+        result = shard.sense(np.zeros((18, 3)), step, step * dt, dt, None)
+        if np.any(result.arrivals.population == MASTER):
+            return result
+        shard.advance(dt)
+    raise AssertionError("no master arrived in still fluid")
+
+
+@pytest.mark.parametrize("terminal_update", [True, False])
+def test_terminal_update_decides_whether_an_arrival_is_a_state_change(terminal_update):
+    """Law: with terminal_update an arriving master reports a terminal state change (next state −1,
+    reward R^AD at arrival); without it the arrival reports no state change at all."""
+    result = _first_master_arrival(terminal_update)
+    arrived = result.arrivals.swimmer_id[result.arrivals.population == MASTER]
+    changes = result.state_changes
+    reported = np.isin(changes.swimmer_id, arrived)
+    if terminal_update:
+        assert reported.sum() == len(arrived), "each arriving master reports one state change"
+        assert changes.terminal[reported].all() and np.all(changes.next_state[reported] == -1), (
+            "an arrival is a terminal state change (next state −1)")
+    else:
+        assert not reported.any(), "with terminal_update false an arrival is no state change"
+        assert not changes.terminal.any(), "with terminal_update false nothing is terminal"
 
 
 def test_arrivals_are_labelled_by_population():
@@ -214,9 +278,3 @@ def test_tie_break_decides_how_smart_swimmers_start_from_a_flat_q(tie_break):
     for part in parts:
         part.sense(cellular_samples(part.sample_positions()), 0, 0.0, 0.02, q)
     assert np.array_equal(np.concatenate([p.action for p in parts]), whole.action)
-
-
-def test_unknown_tie_break_is_refused_with_its_name():
-    with pytest.raises(ParameterError, match="tie_break"):
-        make_shard(tie_break="first")
-

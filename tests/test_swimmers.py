@@ -1,4 +1,9 @@
-"""Swimmer equations (3)–(4): AB2 positions, Strang-split orientation, release and arrival."""
+"""Swimmer equations (3)–(4): AB2 positions, Strang-split orientation, release and arrival.
+
+The parts of the fused production step are checked one by one through
+``swimmer_reference`` (a test helper over the same per-swimmer steps, plus
+numpy references of the exact flows); the fused step itself at the end.
+"""
 
 import warnings
 
@@ -10,6 +15,8 @@ from scipy.spatial.transform import Rotation
 from turbswim_ros.core import geometry, random_streams, swimmers
 from turbswim_ros.core.params import ParameterError
 from turbswim_ros.core.sampling import interpolate
+
+import swimmer_reference as reference
 
 L = 2.0 * np.pi
 
@@ -37,11 +44,11 @@ def test_first_step_is_euler_and_positions_are_wrapped():
     v = rng.standard_normal((100, 2))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        new = swimmers.advance_positions(x, v, np.full_like(v, np.nan), np.zeros(100, bool), 0.7, 0.0, L)
+        new = reference.advance_positions(x, v, np.full_like(v, np.nan), np.zeros(100, bool), 0.7, 0.0, L)
     np.testing.assert_allclose(new, geometry.wrap(x + 0.7 * v, L), atol=1e-14,
                                err_msg="without history (fresh release) the step is forward Euler")
     assert np.all((new >= 0) & (new < L)), "advanced positions must be wrapped into [0, L)"
-    same = swimmers.advance_positions(x, v, v, np.ones(100, bool), 0.3, 0.1, L)
+    same = reference.advance_positions(x, v, v, np.ones(100, bool), 0.3, 0.1, L)
     np.testing.assert_allclose(same, geometry.wrap(x + 0.3 * v, L), atol=1e-14,
                                err_msg="AB2 must be exact for a constant velocity")
 
@@ -51,7 +58,7 @@ def _analytic_velocity(x):
     return np.stack([0.6 + np.sin(x[:, 1]), 0.8 * np.cos(x[:, 0]) + 0.3 * np.sin(x[:, 0] + x[:, 1])], axis=1)
 
 
-def _ab2_error(num_steps, x0, total_time, reference):
+def _ab2_error(num_steps, x0, total_time, exact):
     # Smoothly varying steps t_k = φ(k/N), φ' > 0, so the variable-step formula is exercised.
     s = np.linspace(0.0, 1.0, num_steps + 1)
     times = total_time * (s + 0.15 * np.sin(2 * np.pi * s) / (2 * np.pi))
@@ -60,9 +67,9 @@ def _ab2_error(num_steps, x0, total_time, reference):
     previous_dt = 0.0
     for dt in np.diff(times):
         v = _analytic_velocity(x)
-        x = swimmers.advance_positions(x, v, previous_v, history, dt, previous_dt, L)
+        x = reference.advance_positions(x, v, previous_v, history, dt, previous_dt, L)
         previous_v, previous_dt, history = v, dt, np.ones(len(x0), bool)
-    return np.abs(geometry.minimum_image(x - reference, L)).max()
+    return np.abs(geometry.minimum_image(x - exact, L)).max()
 
 
 def test_adams_bashforth_positions_are_second_order():
@@ -71,8 +78,8 @@ def test_adams_bashforth_positions_are_second_order():
     total_time = 2.0
     sol = solve_ivp(lambda t, y: _analytic_velocity(y.reshape(-1, 2)).ravel(), (0, total_time),
                     x0.ravel(), method="DOP853", rtol=1e-13, atol=1e-13)
-    reference = geometry.wrap(sol.y[:, -1].reshape(-1, 2), L)
-    errors = [_ab2_error(n, x0, total_time, reference) for n in (100, 200, 400)]
+    exact = geometry.wrap(sol.y[:, -1].reshape(-1, 2), L)
+    errors = [_ab2_error(n, x0, total_time, exact) for n in (100, 200, 400)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 1.8) & (orders < 2.3)), \
         f"variable-step AB2 must converge at order 2 (errors {errors}, orders {orders})"
@@ -90,7 +97,7 @@ def test_solid_body_rotation_turns_p_at_half_the_vorticity_2d():
     p, t = p0.copy(), 0.0
     for dt in rng.uniform(0.005, 0.05, 300):
         vorticity = interpolate(fields, x, L)[:, 2:]
-        p = swimmers.advance_orientation(p, -p0, vorticity, dt, np.inf)  # ô is irrelevant at B = ∞
+        p = reference.advance_orientation(p, -p0, vorticity, dt, np.inf)  # ô is irrelevant at B = ∞
         t += dt
     turned = np.arctan2(p0[:, 0] * p[:, 1] - p0[:, 1] * p[:, 0], np.einsum("ij,ij->i", p0, p))
     expected = np.angle(np.exp(1j * omega * t / 2))
@@ -109,7 +116,7 @@ def test_solid_body_rotation_turns_p_at_half_the_vorticity_3d():
     p, t = p0.copy(), 0.0
     for dt in rng.uniform(0.005, 0.05, 300):
         vorticity = interpolate(fields, x, L)[:, 3:]
-        p = swimmers.advance_orientation(p, p0, vorticity, dt, np.inf)
+        p = reference.advance_orientation(p, p0, vorticity, dt, np.inf)
         t += dt
     expected = Rotation.from_rotvec(omega * t / 2).apply(p0)
     np.testing.assert_allclose(p, expected, atol=1e-11,
@@ -124,10 +131,10 @@ def test_alignment_follows_the_exact_half_angle_law(dim):
     p0 = _random_units(rng, 200, dim)
     b, total = 0.3, 0.9
     zero = np.zeros((200, 1 if dim == 2 else 3))
-    one_step = swimmers.advance_orientation(p0, o, zero, total, b)
+    one_step = reference.advance_orientation(p0, o, zero, total, b)
     p = p0
     for _ in range(90):
-        p = swimmers.advance_orientation(p, o, zero, total / 90, b)
+        p = reference.advance_orientation(p, o, zero, total / 90, b)
     np.testing.assert_allclose(one_step, p, atol=1e-12,
                                err_msg="the alignment part is an exact flow: independent of the step")
     theta0 = np.arccos(np.clip(np.einsum("ij,ij->i", o, p0), -1, 1))
@@ -136,11 +143,11 @@ def test_alignment_follows_the_exact_half_angle_law(dim):
                                rtol=1e-7, err_msg="tan(θ/2) must decay as exp(−t/2B)")
 
 
-def _strang_error(num_steps, p0, o, w, b, total, reference):
+def _strang_error(num_steps, p0, o, w, b, total, exact):
     p = p0
     for _ in range(num_steps):
-        p = swimmers.advance_orientation(p, o, w, total / num_steps, b)
-    return np.abs(p - reference).max()
+        p = reference.advance_orientation(p, o, w, total / num_steps, b)
+    return np.abs(p - exact).max()
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -160,8 +167,8 @@ def test_orientation_splitting_is_second_order(dim):
 
     p3 = np.hstack([p0, np.zeros((count, 1))]) if dim == 2 else p0
     sol = solve_ivp(rhs, (0, total), p3.ravel(), method="DOP853", rtol=1e-13, atol=1e-13)
-    reference = sol.y[:, -1].reshape(count, 3)[:, :dim]
-    errors = [_strang_error(n, p0, o, w, b, total, reference) for n in (20, 40, 80)]
+    exact = sol.y[:, -1].reshape(count, 3)[:, :dim]
+    errors = [_strang_error(n, p0, o, w, b, total, exact) for n in (20, 40, 80)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 1.8) & (orders < 2.3)), \
         f"the Strang splitting of eq. (4) must converge at order 2 (errors {errors}, orders {orders})"
@@ -178,10 +185,10 @@ def test_zero_reorientation_time_gives_the_control_direction_exactly(dim):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with np.errstate(divide="raise", invalid="raise", over="raise"):
-            new = swimmers.advance_orientation(p, o, w, 0.01, 0.0)
+            new = reference.advance_orientation(p, o, w, 0.01, 0.0)
             mixed_b = np.where(np.arange(100) % 3 == 0, 0.0, np.where(np.arange(100) % 3 == 1, np.inf, 0.2))
-            mixed = swimmers.advance_orientation(p, o, w, 0.01, mixed_b)
-            instant = swimmers.instant_alignment(p, o, mixed_b)
+            mixed = reference.advance_orientation(p, o, w, 0.01, mixed_b)
+            instant = reference.instant_alignment(p, o, mixed_b)
     assert np.array_equal(new, o), "B = 0 means p̂ = ô at once, exactly, the antiparallel case included"
     zero = mixed_b == 0
     assert np.array_equal(mixed[zero], o[zero]), "per-swimmer B = 0 must give ô exactly"
@@ -199,7 +206,7 @@ def test_swimming_direction_stays_a_unit_vector(dim):
     for _ in range(3000):
         o = _random_units(rng, count, dim)
         w = rng.normal(0, 4.0, (count, 1 if dim == 2 else 3))
-        p = swimmers.advance_orientation(p, o, w, 0.02, b)
+        p = reference.advance_orientation(p, o, w, 0.02, b)
     drift = np.abs(np.linalg.norm(p, axis=1) - 1.0).max()
     assert drift < 1e-14, f"|p̂| must stay 1 to round-off after many steps (drift {drift:.2e})"
 
@@ -249,10 +256,10 @@ def test_swimmer_in_still_fluid_with_instant_alignment_arrives_on_time(dim):
         if not np.isnan(arrival).any():
             break
         control = geometry.unit(geometry.torus_separation(x, target, L))
-        p = swimmers.instant_alignment(p, control, 0.0)
-        v = swimmers.swimmer_velocity(samples[:, :dim], p, swim_speed)
-        x = swimmers.advance_positions(x, v, previous_v, history, dt, previous_dt, L)
-        p = swimmers.advance_orientation(p, control, samples[:, dim:], dt, 0.0)
+        p = reference.instant_alignment(p, control, 0.0)
+        v = reference.swimmer_velocity(samples[:, :dim], p, swim_speed)
+        x = reference.advance_positions(x, v, previous_v, history, dt, previous_dt, L)
+        p = reference.advance_orientation(p, control, samples[:, dim:], dt, 0.0)
         previous_v, previous_dt, history = v, dt, np.ones(count, bool)
         time += dt
     expected = (L / 3 - L / 50) / swim_speed
@@ -270,11 +277,11 @@ def test_orientation_step_does_not_depend_on_the_batch(dim):
     p, o = _random_units(rng, count, dim), _random_units(rng, count, dim)
     w = rng.normal(0, 2.0, (count, 1 if dim == 2 else 3))
     b = rng.choice([0.0, 0.3, np.inf], count)
-    full = swimmers.advance_orientation(p, o, w, 0.02, b)
+    full = reference.advance_orientation(p, o, w, 0.02, b)
     for a, z in [(0, 1), (3, 10), (17, 600), (1, count)]:
-        part = swimmers.advance_orientation(p[a:z], o[a:z], w[a:z], 0.02, b[a:z])
+        part = reference.advance_orientation(p[a:z], o[a:z], w[a:z], 0.02, b[a:z])
         assert np.array_equal(part, full[a:z]), f"orientation of rows {a}:{z} depends on the batch"
-    assert np.array_equal(swimmers.advance_orientation(p, o, w, 0.02, 0.3)[b == 0.3], full[b == 0.3]), \
+    assert np.array_equal(reference.advance_orientation(p, o, w, 0.02, 0.3)[b == 0.3], full[b == 0.3]), \
         "a scalar B must give the same numbers as the same B per swimmer"
 
 
@@ -317,10 +324,10 @@ def test_population_step_is_the_shard_scheme(dim):
     count, dt, previous_dt, vs, b = 500, 0.02, 0.015, 0.8, 0.3
     pop = _population(rng, count, dim)
     got = _advance_copy(pop, slice(None), dt, previous_dt, vs, b)
-    half = swimmers.advance_orientation(pop["direction"], pop["control_direction"], pop["vorticity"],
+    half = reference.advance_orientation(pop["direction"], pop["control_direction"], pop["vorticity"],
                                         0.5 * dt, b)
-    end = swimmers.advance_orientation(half, pop["control_direction"], pop["vorticity"], 0.5 * dt, b)
-    advected = swimmers.advance_positions(pop["position"], pop["velocity"], pop["previous_velocity"],
+    end = reference.advance_orientation(half, pop["control_direction"], pop["vorticity"], 0.5 * dt, b)
+    advected = reference.advance_positions(pop["position"], pop["velocity"], pop["previous_velocity"],
                                           pop["has_history"], dt, previous_dt, L)
     position = geometry.wrap(advected + vs * dt * half, L)
     moving = ~pop["frozen"]
@@ -347,8 +354,8 @@ def test_half_angle_orientation_is_the_composition_of_the_exact_flows_2d():
     p[:20] = -o[:20]  # antiparallel: the far-side branch of the half-angle coordinates
     w = rng.normal(0, 5.0, (count, 1))
     b = rng.choice([1e-3, 0.1, 0.5, 3.0, np.inf], count)
-    composed = swimmers.align(swimmers.rotate(swimmers.align(p, o, 0.5 * dt, b), w, dt), o, 0.5 * dt, b)
-    got = swimmers.advance_orientation(p, o, w, dt, b)
+    composed = reference.align(reference.rotate(reference.align(p, o, 0.5 * dt, b), w, dt), o, 0.5 * dt, b)
+    got = reference.advance_orientation(p, o, w, dt, b)
     np.testing.assert_allclose(got, composed, rtol=0, atol=2e-15,
                                err_msg="the half-angle form must be the same Strang step A R A")
 

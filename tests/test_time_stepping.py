@@ -1,4 +1,5 @@
-"""Both time schemes against both equations: exact linear decay, design order, φ functions."""
+"""Both time schemes against both equations: exact linear decay, design order, φ functions;
+and every equation against the whole :class:`Equation` protocol."""
 
 from __future__ import annotations
 
@@ -10,9 +11,15 @@ import pytest
 from turbswim_ros.core.flow2d import Vorticity2D
 from turbswim_ros.core.flow3d import Velocity3D
 from turbswim_ros.core.grid import SpectralGrid
-from turbswim_ros.core.time_stepping import ExponentialAB2, IntegratingFactorRK3, phi_functions
+from turbswim_ros.core.params import Parameter
+from turbswim_ros.core.time_stepping import (SCHEMES as SCHEME_CLASSES, Equation, ExponentialAB2,
+                                             IntegratingFactorRK3, phi_functions)
 
 SCHEMES = {"rk3": (IntegratingFactorRK3, 3), "etd_ab2": (ExponentialAB2, 2)}
+
+#: Every member of the protocol: its annotated attributes and its methods.
+EQUATION_MEMBERS = sorted(set(Equation.__annotations__)
+                          | {name for name in vars(Equation) if not name.startswith("_")})
 
 
 def _equation(dim: int, nu: float, alpha: float):
@@ -115,3 +122,50 @@ def test_phi_functions_are_accurate_near_zero():
         assert a == pytest.approx(r1, rel=1e-13) and b == pytest.approx(r2, rel=1e-12), \
             f"φ1, φ2 must be evaluated without cancellation at z = {zi}"
     assert np.array_equal(e, np.exp(z)), "e^z"
+
+
+def test_protocol_lists_what_the_schemes_and_the_flow_use():
+    for member in ("linear", "state_shape", "explicit_terms", "explicit_terms_and_fields", "forcing",
+                   "velocity_hat", "vorticity_hat", "state_from_velocity_hat", "vorticity_from_fields",
+                   "injection_rate", "analytic_velocity", "from_parameters", "PARAMETERS", "DEFAULTS"):
+        assert member in EQUATION_MEMBERS, f"the Equation protocol must declare {member!r}"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_every_equation_provides_every_protocol_member(dim):
+    eq = _equation(dim, 0.01, 0.05)
+    missing = [name for name in EQUATION_MEMBERS if not hasattr(eq, name)]
+    assert not missing and isinstance(eq, Equation), \
+        f"{type(eq).__name__} must implement the whole Equation protocol; missing {missing}"
+    assert all(isinstance(p, Parameter) for p in eq.PARAMETERS) and eq.DEFAULT_SCHEME in SCHEME_CLASSES, \
+        "an equation declares its own parameters and an existing default scheme"
+    for name in eq.ANALYTIC_FLOWS:
+        assert eq.analytic_velocity(name).shape == (dim,) + eq.grid.physical_shape, \
+            f"analytic flow {name!r} is a physical velocity field (dim, n, …, n)"
+
+    class Incomplete:  # the check must be able to fail: one member short
+        pass
+
+    stub = Incomplete()
+    for name in EQUATION_MEMBERS[1:]:
+        setattr(stub, name, getattr(eq, name))
+    assert not isinstance(stub, Equation), f"an object without {EQUATION_MEMBERS[0]!r} is no Equation"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_start_of_step_explicit_terms_and_fields_agree_with_their_definitions(dim):
+    """explicit_terms_and_fields = explicit_terms, plus the physical velocity and vorticity."""
+    eq = _equation(dim, 0.01, 0.05)
+    g, u = eq.grid, _smooth_field(eq)
+    axes = tuple(range(1, dim + 1))
+    expected = eq.explicit_terms(u, 0.0, np.empty(eq.state_shape, dtype=complex))
+    tendency = np.empty(eq.state_shape, dtype=complex)
+    fields = eq.explicit_terms_and_fields(u, tendency).copy()
+    assert np.allclose(tendency, expected, rtol=0, atol=1e-13 * np.abs(expected).max()), \
+        "the start-of-step explicit terms must be N(u) of explicit_terms"
+    velocity = np.fft.irfftn(eq.velocity_hat(u), s=g.physical_shape, axes=axes)
+    vorticity = np.fft.irfftn(eq.vorticity_hat(u), s=g.physical_shape, axes=axes)
+    assert np.allclose(fields[:dim], velocity, rtol=0, atol=1e-13 * np.abs(velocity).max()), \
+        "the sampling fields start with the physical velocity"
+    assert np.allclose(eq.vorticity_from_fields(fields), vorticity.reshape(eq.vorticity_from_fields(fields).shape),
+                       rtol=0, atol=1e-13 * np.abs(vorticity).max()), "and end with the physical vorticity"

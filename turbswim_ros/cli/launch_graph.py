@@ -44,11 +44,10 @@ from typing import Any, Sequence
 import yaml
 
 from ..core.params import ParameterError
+from ..core.run_file import NUM_SHARDS, load_run_file, resolve_sections, ros_parameter_file, saved_flow_shape
 from ..core.shard import CONTROLLERS
 from ..io import run_folder
 from ..lifetime import PARENT_ENV
-from ..nodes.ros_params import resolve_sections, ros_parameter_file, unwrap_ros_parameters
-from .train import parse_overrides
 
 PACKAGE = "turbswim_ros"
 OPTIONAL_NODES = ("naive_controller",)
@@ -67,52 +66,22 @@ class GraphPlan:
     commands: dict[str, list[str]] = field(default_factory=dict)
 
 
-def load_graph_config(path: str | Path, overrides: Sequence[str] = ()) -> tuple[dict, dict]:
-    """(sections, node-level values) of a ROS parameter file or an engine run file, with ``--set``s."""
-    with open(path, encoding="utf-8") as handle:
-        document = yaml.safe_load(handle) or {}
-    sections, node_values = unwrap_ros_parameters(document)
-    for section, values in parse_overrides(overrides).items():
-        sections.setdefault(section, {}).update(values)
-    return sections, node_values
-
-
-def _saved_flow_shape(path: str) -> dict[str, Any]:
-    """``dimension`` and ``n`` of a saved flow (``run.flow_state``), which the shards must know."""
-    import json
-
-    import numpy as np
-
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            saved = json.loads(str(data["params"]))
-    except FileNotFoundError:
-        raise ParameterError(f"parameter 'run.flow_state' = {path!r} is invalid: no such file") from None
-    return {"dimension": saved["dimension"], "n": saved["n"]}
-
-
 def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any], *,
                shards: int | None = None, controller: str | None = None,
                steps: int | None = None) -> GraphPlan:
     """Resolve and check everything before any process starts (ParameterError names the parameter)."""
     sections = {name: dict(values or {}) for name, values in sections.items()}
-    if controller is not None:
-        if controller not in CONTROLLERS:
-            raise ParameterError(f"parameter 'swimmers.controller' = {controller!r} is invalid: allowed "
-                                 f"one of {', '.join(map(repr, CONTROLLERS))}")
+    if controller is not None:                    # checked with the others by resolve_sections
         sections.setdefault("swimmers", {})["controller"] = controller
     if steps is not None:
         sections.setdefault("graph", {})["max_steps"] = int(steps)
     flow_state = (sections.get("run") or {}).get("flow_state")
     if flow_state and flow_state != "auto":
-        for key, value in _saved_flow_shape(flow_state).items():
+        for key, value in saved_flow_shape(flow_state).items():
             sections.setdefault("flow", {}).setdefault(key, value)
     resolved = resolve_sections(sections)
-    num_shards = shards if shards is not None else node_values.get("num_shards",
-                                                                   resolved["run"]["num_shards"])
-    if isinstance(num_shards, bool) or not isinstance(num_shards, int) or not 1 <= num_shards <= 1024:
-        raise ParameterError(f"parameter 'num_shards' = {num_shards!r} is invalid: allowed an integer "
-                             "in [1, 1024]")
+    num_shards = NUM_SHARDS.validate(shards if shards is not None else
+                                     node_values.get(NUM_SHARDS.name, NUM_SHARDS.default))
     if num_shards > resolved["swimmers"]["num_swimmers"]:
         raise ParameterError(f"parameter 'num_shards' = {num_shards} is invalid: allowed at most "
                              f"swimmers.num_swimmers = {resolved['swimmers']['num_swimmers']}")
@@ -265,7 +234,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", required=True, help="ROS parameter file or engine run file (YAML)")
     parser.add_argument("--shards", type=int, default=None, help="number of swimmer shards "
-                        "(default: num_shards of the file, else run.num_shards)")
+                        "(default: num_shards of the file, else 1)")
     parser.add_argument("--controller", default=None, help="swimmers.controller: "
                         + ", ".join(CONTROLLERS) + " (external adds the naive_controller node)")
     parser.add_argument("--external-controller", default="naive_controller",
@@ -282,8 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "node commands without starting them")
     args = parser.parse_args(argv)
     try:
-        sections, node_values = load_graph_config(args.config, args.set)
-        plan = plan_graph(sections, node_values, shards=args.shards, controller=args.controller,
+        run_file = load_run_file(args.config, args.set)
+        sections = run_file.sections
+        plan = plan_graph(sections, run_file.node_values, shards=args.shards, controller=args.controller,
                           steps=args.steps)
     except (ParameterError, FileNotFoundError, yaml.YAMLError) as exc:
         print(f"launch_graph: invalid parameter: {exc}", file=sys.stderr)
@@ -310,7 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signum, handler)
     summary = folder / "summary.md"
     if status == 0 and not args.no_figures and (folder / "graph.mcap").is_file():
-        from .train import write_report
+        from ..report.run_report import write_report
 
         try:                                      # the report module, from the MCAP log alone
             write_report(folder / "graph.mcap", folder, figures=True)

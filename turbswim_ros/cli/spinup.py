@@ -4,7 +4,7 @@
         --time 200 --average 100 --out cache/flow2d_256.npz
 
 Runs the :class:`~turbswim_ros.core.flow.Flow` of the run file's ``flow:``
-section (keys are ``Flow.PARAMETERS`` names) for ``--time`` time units,
+section (keys: ``Flow.parameters(dimension)``, listed by ``--help``) for ``--time`` time units,
 printing diagnostics every ``--report`` time units, then keeps running for
 ``--average`` more while averaging u_rms, ω_rms, R_λ, … (the flow's
 *reference statistics*, which set the swimmers' V_s = Ṽ_s u_rms and
@@ -37,6 +37,12 @@ def read_flow_section(path: str | Path) -> dict[str, Any]:
     return dict(document.get("flow") or {})
 
 
+def _flow_parameters_help() -> str:
+    """The keys of the config file's ``flow:`` section, one table per dimension (with its defaults)."""
+    return "\n\n".join(f"flow parameters of a {dim}D flow (the config file's 'flow:' section, "
+                         f"dimension: {dim}):\n" + describe(Flow.parameters(dim)) for dim in (2, 3))
+
+
 def _line(flow: Flow, wall: float) -> str:
     d = flow.diagnostics()
     parts = [f"t={flow.time:9.3f}", f"step={flow.step_index:7d}"]
@@ -49,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m turbswim_ros.cli.spinup", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="flow parameters (the config file's 'flow:' section):\n" + describe(Flow.PARAMETERS))
+        epilog=_flow_parameters_help())
     parser.add_argument("--config", required=True, help="YAML run file with a 'flow:' section")
     parser.add_argument("--time", type=float, required=True, help="spin-up duration before averaging")
     parser.add_argument("--average", type=float, required=True, help="averaging window after spin-up")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,36 +29,16 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from . import shard as shard_module
 from .flow import Flow
-from .learner import PARAMETERS as LEARNING_PARAMETERS, Learner
-from .params import Parameter, ParameterError, resolve
+from .iteration import FlowSide, LearnerSide, RunClock, ShardReport, reference_scales
+from .learner import Learner
+from .params import ParameterError, resolve
 from .qlearning import StateChanges
-from .run_file import ENGINE_SECTIONS, load_run_file
+from .run_file import RUN_PARAMETERS, node_parameters, resolve_sections, validate_config
 from .shard import Arrivals, SwimmerShard
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
-
-RUN_PARAMETERS = (
-    Parameter("seed", 1, "run seed: flow forcing, arbitration and swimmer streams derive from it",
-              kind="int", low=0),
-    Parameter("duration", 50.0, "length of the run in units of τ_Ω = 1/ω_rms", low=0.0, low_open=True),
-    Parameter("flow_state", "", "saved statistically steady flow to start from (.npz); 'auto': spun "
-              "up once from the flow section (spinup_time, then spinup_average) and cached in "
-              "cache_dir; empty: start from the flow section's initial condition", kind="str"),
-    Parameter("spinup_time", 40.0, "with flow_state 'auto': time to reach the statistically steady "
-              "state before averaging", unit="time", low=0.0),
-    Parameter("spinup_average", 20.0, "with flow_state 'auto': averaging window of the reference "
-              "statistics (u_rms, ω_rms set V_s and B)", unit="time", low=0.0, low_open=True),
-    Parameter("cache_dir", "cache", "folder of spun-up flows (flow_state 'auto')", kind="str"),
-    Parameter("num_shards", 1, "number of swimmer shards run in-process (results do not depend on it)",
-              kind="int", low=1),
-    Parameter("diagnostics_interval", 200, "steps between recorded flow diagnostics", kind="int", low=1),
-    Parameter("output", "runs", "folder under which the run folder is created", kind="str"),
-    Parameter("name", "run", "name of the run folder", kind="str"),
-)
-
-SECTIONS = ENGINE_SECTIONS
+from .progress import RunProgress
 
 
 def split_seeds(seed: int) -> dict[str, Any]:
@@ -139,21 +120,9 @@ def build_flow(flow_section: Mapping[str, Any], run: Mapping[str, Any], rng: np.
     return flow
 
 
-def validate_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """Check a run file's sections; return them as plain dicts (defaults not yet filled)."""
-    unknown = sorted(set(config) - set(SECTIONS))
-    if unknown:
-        raise ParameterError(f"unknown section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}")
-    out = {name: dict(config.get(name) or {}) for name in SECTIONS}
-    resolve(RUN_PARAMETERS, out["run"], section="run")
-    resolve(shard_module.PARAMETERS, out["swimmers"], section="swimmers")
-    resolve(LEARNING_PARAMETERS, out["learning"], section="learning")
-    return out
-
-
 @dataclass
 class StepRecord:
-    """What happened in one iteration."""
+    """What happened in one iteration (:mod:`.iteration`)."""
 
     step: int
     time: float
@@ -161,94 +130,113 @@ class StepRecord:
     state_changes: StateChanges
     arrivals: Arrivals
     applied: Any
+    final: bool = False
+    reports: tuple[ShardReport, ...] = ()
 
 
 @dataclass
 class Engine:
-    """Flow, shards and learner stepped together in one process."""
+    """Flow, shards and learner stepped together in one process: the parts of
+    :mod:`.iteration` wired without DDS."""
 
     config: Mapping[str, Any]
     flow: Flow | None = None
-    progress: Callable[["Engine"], None] | None = None
+    progress: Callable[[RunProgress], None] | None = None
     messages: Callable[[str], None] | None = None
     flow_diagnostics: list[dict[str, float]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         sections = validate_config(self.config)
+        self.num_shards = node_parameters(self.config)["num_shards"]
+        self.sections = resolve_sections(self.config)   # every section resolved (graph too: logging)
         self.run_params = resolve(RUN_PARAMETERS, sections["run"], section="run")
         seeds = split_seeds(self.run_params.seed)
         if self.flow is None:
             self.flow = build_flow(sections["flow"], self.run_params.as_dict(), seeds["flow"],
                                    self.messages)
         self.flow.rng = seeds["flow"]
-        stats = getattr(self.flow, "reference_statistics", None) or self.flow.diagnostics()
-        self.u_rms, self.omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])
-        self.tau_omega = 1.0 / self.omega_rms
+        self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
         self.state_space = make_state_space(self.flow.dim, **sections["states"])
         self.learner = Learner(self.state_space.num_states, self.state_space.num_actions,
                                sections["learning"], rng=seeds["arbitration"])
-        learning = resolve(LEARNING_PARAMETERS, sections["learning"])
+        learning = self.learner.params
         self.shards = [
             SwimmerShard(sections["swimmers"], self.state_space, dim=self.flow.dim,
                          length=self.flow.length, seed=seeds["swimmers"], u_rms=self.u_rms,
                          omega_rms=self.omega_rms, epsilon=learning.epsilon,
                          tie_break=learning.tie_break, shard_id=k,
-                         num_shards=self.run_params.num_shards, time=self.flow.time)
-            for k in range(self.run_params.num_shards)]
+                         num_shards=self.num_shards, time=self.flow.time)
+            for k in range(self.num_shards)]
         self.arrivals = ArrivalLog()
         self.start_time = self.flow.time
-        self.step_index = 0
+        self.flow_side = FlowSide(self.flow, RunClock(self.end_time))
+        self.learner_side = LearnerSide(self.learner, len(self.shards))
 
     @property
     def end_time(self) -> float:
         return self.start_time + self.run_params.duration * self.tau_omega
 
+    @property
+    def step_index(self) -> int:
+        """The next iteration to run (iterations run so far)."""
+        return self.flow_side.step
+
+    @step_index.setter
+    def step_index(self, value: int) -> None:
+        self.flow_side.step = self.learner_side.step = int(value)
+        self.learner_side.arrivals.next_step = int(value)
+
+    def progress_state(self) -> RunProgress:
+        """Where the run stands, for :class:`~turbswim_ros.report.progress.ProgressPrinter`."""
+        return RunProgress(self.step_index, self.flow.time, self.start_time, self.tau_omega,
+                           self.run_params.duration, self.arrivals)
+
     def step(self) -> StepRecord:
-        """One iteration of the protocol in the module docstring."""
-        flow, step = self.flow, self.step_index
-        dt = flow.cfl_dt()
-        time = flow.time
-        if step % self.run_params.diagnostics_interval == 0:
-            self.flow_diagnostics.append({"step": step, **flow.diagnostics()})
-        positions = np.concatenate([s.sample_positions() for s in self.shards])
-        samples = flow.sample(positions)
-        results, offset = [], 0
-        q_before = self.learner.q.copy()
-        for s in self.shards:
+        """One iteration, in the order of :mod:`.iteration`."""
+        start = self.flow_side.begin()
+        self.learner_side.finished = False       # the engine may run on past a final iteration
+        if start.step % self.run_params.diagnostics_interval == 0:
+            self.flow_diagnostics.append({"step": start.step, **self.flow.diagnostics()})
+        samples = self.flow_side.sample(np.concatenate([s.sample_positions() for s in self.shards]))
+        q_before = self.learner.q.copy()          # the Q of iterations < n
+        offset, reports, joiner = 0, [], self.learner_side.arrivals
+        for k, s in enumerate(self.shards):
             rows = 3 * s.num_local
-            results.append(s.sense(samples[offset:offset + rows], step, time, dt, q_before))
+            sensed = s.sense(samples[offset:offset + rows], start.step, start.time, start.dt, q_before)
             offset += rows
-        changes = StateChanges.concatenate([r.state_changes for r in results], step=step)
-        arrivals = _concatenate_arrivals([r.arrivals for r in results])
-        applied = self.learner.process(changes)
+            report = ShardReport.of(k, start, sensed)
+            self.learner_side.add(report)
+            reports.append(report)
+            if len(sensed.arrivals):
+                joiner.add(start.step, k, sensed.arrivals)
+        result = self.learner_side.process()
+        ((_, arrivals, _),) = joiner.completed()
         if len(arrivals):
             self.arrivals.append(arrivals.swimmer_id, arrivals.population, arrivals.release_time,
                                  arrivals.arrival_time)
         for s in self.shards:
-            s.advance(dt)
-        flow.step(dt)
-        self.step_index += 1
-        return StepRecord(step, time, dt, changes, arrivals, applied)
+            s.advance(start.dt)
+        self.flow_side.advance()
+        return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
+                          result.final, tuple(reports))
 
-    def run(self, *, steps: int | None = None, progress_every: int = 500) -> None:
-        """Run ``steps`` iterations, or until ``duration`` τ_Ω have elapsed."""
+    def run(self, *, steps: int | None = None, progress_every: int = 500,
+            on_step: Callable[[StepRecord], None] | None = None) -> None:
+        """Run ``steps`` iterations, or until ``duration`` τ_Ω have elapsed (:class:`.iteration.RunClock`).
+
+        ``on_step`` is called after each iteration (the recorder logs it there)."""
+        if steps is not None:
+            if steps < 1:
+                return
+            self.flow_side.clock = RunClock(math.inf, max_steps=self.step_index + steps)
         done = 0
-        while (done < steps) if steps is not None else (self.flow.time < self.end_time):
-            self.step()
+        while True:
+            record = self.step()
             done += 1
-            if self.progress is not None and done % progress_every == 0:
-                self.progress(self)
+            if on_step is not None:
+                on_step(record)
+            if self.progress is not None and (done % progress_every == 0 or record.final):
+                self.progress(self.progress_state())
+            if record.final:
+                break
 
-
-def _concatenate_arrivals(batches: list[Arrivals]) -> Arrivals:
-    """One iteration's arrivals of all shards, ordered by (population, swimmer id)."""
-    merged = [np.concatenate([getattr(b, f) for b in batches])
-              for f in ("swimmer_id", "population", "release_time", "arrival_time")]
-    order = np.lexsort((merged[0], merged[1]))
-    return Arrivals(*(a[order] for a in merged))
-
-
-def load_config(path: str | Path) -> dict[str, Any]:
-    """The engine's sections of a run file (bare or ROS-wrapped; the graph's own settings dropped)."""
-    sections, _node_values = load_run_file(path)
-    return {name: values for name, values in sections.items() if name in SECTIONS}

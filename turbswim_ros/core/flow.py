@@ -1,11 +1,23 @@
 """``Flow``: the DNS behind the swimmers, one class for 2D and 3D.
 
-A :class:`Flow` owns the grid (:mod:`.grid`), the physics (:mod:`.flow2d`
-or :mod:`.flow3d`), the time scheme (:mod:`.time_stepping`: integrating-
-factor RK3 in 2D, exponential AB2 in 3D, as in the paper), the forcing
-(:mod:`.forcing`) and the ``numpy.random.Generator`` the forcing draws from.
-Everything the swimmers need goes through :meth:`Flow.sample` (velocity and
-vorticity at arbitrary positions) and :meth:`Flow.sampling_fields`.
+A :class:`Flow` owns the grid (:mod:`.grid`), the equation of its dimension
+(:data:`EQUATIONS`: :class:`~.flow2d.Vorticity2D` or
+:class:`~.flow3d.Velocity3D`, each an :class:`~.time_stepping.Equation`
+that builds its own forcing, :mod:`.forcing`), the time scheme
+(:mod:`.time_stepping`: integrating-factor RK3 in 2D, exponential AB2 in 3D,
+as in the paper) and the ``numpy.random.Generator`` the forcing draws from.
+The flow asks the equation, never the dimension, what differs between 2D and
+3D. Everything the swimmers need goes through :meth:`Flow.sample` (velocity
+and vorticity at arbitrary positions) and :meth:`Flow.sampling_fields`.
+
+Parameters. A flow section holds the keys of :data:`SHARED_PARAMETERS` and
+those its equation declares (``Vorticity2D.PARAMETERS``: the band forcing;
+``Velocity3D.PARAMETERS``: the constant-power forcing); the equation's
+``DEFAULTS`` replace some shared defaults (the paper's 3D column).
+:meth:`Flow.parameters` gives the declarations of one dimension and
+:meth:`Flow.resolve_parameters` refuses a key of the other dimension, an
+unknown key and ``length``: the box side is the constant
+:data:`~.grid.BOX_LENGTH` = 2π.
 
 Time step. :meth:`Flow.cfl_dt` returns the largest ``dt`` with
 ``dt · max_x |u| ≤ cfl · Δx`` and ``dt ≤ dt_max``, rounded *down* to the
@@ -25,6 +37,7 @@ for, so sampling never changes the flow.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -32,92 +45,102 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .diagnostics import RunningAverage, flow_statistics, spectrum
-from .forcing import BandOUForcing, ConstantPowerForcing
-from .grid import SpectralGrid
+from .diagnostics import RunningAverage, energy, flow_statistics, spectrum
+from .grid import BOX_LENGTH, SpectralGrid
 from .params import Parameter, ParameterError, resolve
-from .time_stepping import SCHEMES
+from .time_stepping import SCHEMES, Equation
 from .flow2d import Vorticity2D
 from .flow3d import Velocity3D
 
-__all__ = ["Flow"]
-
-TWO_PI = 2.0 * math.pi
+__all__ = ["Flow", "EQUATIONS", "SHARED_PARAMETERS"]
 
 _LADDER = 8  # rungs per factor 2 in the CFL time-step ladder
 
-_SHAPE_KEYS = ("dimension", "n", "length")
+#: The equation of each dimension; each declares its own parameters (its forcing).
+EQUATIONS: dict[int, type[Equation]] = {2: Vorticity2D, 3: Velocity3D}
+
+#: Keys every flow has, with the 2D defaults (an equation's ``DEFAULTS`` replace some, e.g. 3D's).
+SHARED_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("dimension", 2, "space dimension: 2 (vorticity form, eq. 1) or 3 (Navier–Stokes, eq. 2)",
+              kind="int", low=2, high=3),
+    Parameter("n", 256, "collocation points per side of the 2π-periodic box (paper: 256 in 2D, 128 in 3D)",
+              kind="int", low=8, high=2048, even=True),
+    Parameter("nu", 0.002, "kinematic viscosity ν (paper: 0.002 in 2D and 3D)",
+              unit="length²/time", low=0.0, low_open=True),
+    Parameter("alpha", 0.05, "linear friction α (paper: 0.05 in 2D, 0 in 3D)",
+              unit="1/time", low=0.0),
+    Parameter("cfl", 0.5, "Courant number: dt <= cfl·Δx / max|u|",
+              low=0.0, high=2.0, low_open=True),
+    Parameter("dt_max", 0.01, "upper bound of the time step", unit="time", low=0.0, low_open=True),
+    Parameter("scheme", "auto", "time scheme: auto (rk3 in 2D, etd_ab2 in 3D, as in the paper), "
+              "rk3 (integrating-factor SSP-RK3) or etd_ab2 (exponential Adams–Bashforth 2)",
+              kind="str", choices=("auto", "rk3", "etd_ab2")),
+    Parameter("threads", 1, "FFTW threads (results are reproducible for a given value)",
+              kind="int", low=1, high=64),
+    Parameter("initial_condition", "noise", "noise (random solenoidal field peaked at "
+              "initial_peak_wavenumber), taylor_green, or abc (3D Arnold–Beltrami–Childress)",
+              kind="str", choices=("noise", "taylor_green", "abc")),
+    Parameter("initial_energy", 0.5, "kinetic energy ½⟨|u|²⟩ of the initial condition",
+              unit="length²/time²", low=0.0),
+    Parameter("initial_peak_wavenumber", 4.0, "peak of the initial 'noise' spectrum "
+              "E(k) ∝ k⁴ exp(−2 k²/k_p²)", unit="2π/L", low=1.0),
+    Parameter("seed", 0, "seed of the forcing generator when none is passed in", kind="int", low=0),
+)
+
+_GRID_KEYS = ("dimension", "n")
 _INITIAL_KEYS = ("initial_condition", "initial_energy", "initial_peak_wavenumber")
-_FORCING_KEYS = ("forcing_k_min", "forcing_k_max", "forcing_power", "forcing_correlation_time",
-                 "injection_rate", "injection_k_max")
+
+
+def _dimension(given: Mapping[str, Any]) -> int:
+    """The validated ``dimension`` of a flow section (2 when absent)."""
+    return resolve(SHARED_PARAMETERS[:1], {k: v for k, v in given.items() if k == "dimension"}).dimension
 
 
 class Flow:
     """Pseudospectral DNS of eq. (1) (2D) or eq. (2) (3D) of the paper on the 2π-periodic box."""
 
-    PARAMETERS: tuple[Parameter, ...] = (
-        Parameter("dimension", 2, "space dimension: 2 (vorticity form, eq. 1) or 3 (Navier–Stokes, eq. 2)",
-                  kind="int", low=2, high=3),
-        Parameter("n", 256, "collocation points per side (3D default 128, the paper's table)",
-                  kind="int", low=8, high=2048, even=True),
-        Parameter("length", TWO_PI, "box side L (fixed at 2π)", unit="length", low=TWO_PI, high=TWO_PI),
-        Parameter("nu", 0.002, "kinematic viscosity ν (paper: 0.002 in 2D and 3D)",
-                  unit="length²/time", low=0.0, low_open=True),
-        Parameter("alpha", 0.05, "linear friction α (paper: 0.05 in 2D; the 3D default is 0)",
-                  unit="1/time", low=0.0),
-        Parameter("forcing_k_min", 3.0, "2D: lowest forced wavenumber |k| of the random band forcing",
-                  unit="2π/L", low=1.0),
-        Parameter("forcing_k_max", 5.0, "2D: highest forced wavenumber |k| of the random band forcing",
-                  unit="2π/L", low=1.0),
-        Parameter("forcing_power", 0.04, "2D: nominal energy injection rate P of the band forcing "
-                  "(white-noise limit; the measured rate is the diagnostic injection_rate)",
-                  unit="length²/time³", low=0.0),
-        Parameter("forcing_correlation_time", 0.05, "2D: Ornstein–Uhlenbeck correlation time τ_f "
-                  "of the band forcing", unit="time", low=0.0, low_open=True),
-        Parameter("injection_rate", 0.004, "3D: constant energy injection rate ε at |k| <= injection_k_max",
-                  unit="length²/time³", low=0.0),
-        Parameter("injection_k_max", 3.0, "3D: forced shells 0 < |k| <= injection_k_max",
-                  unit="2π/L", low=1.0),
-        Parameter("cfl", 0.5, "Courant number: dt <= cfl·Δx / max|u| (3D default 0.3)",
-                  low=0.0, high=2.0, low_open=True),
-        Parameter("dt_max", 0.01, "upper bound of the time step (3D default 0.02)",
-                  unit="time", low=0.0, low_open=True),
-        Parameter("scheme", "auto", "time scheme: auto (rk3 in 2D, etd_ab2 in 3D, as in the paper), "
-                  "rk3 (integrating-factor SSP-RK3) or etd_ab2 (exponential Adams–Bashforth 2)",
-                  kind="str", choices=("auto", "rk3", "etd_ab2")),
-        Parameter("threads", 1, "FFTW threads (results are reproducible for a given value)",
-                  kind="int", low=1, high=64),
-        Parameter("initial_condition", "noise", "noise (random solenoidal field peaked at "
-                  "initial_peak_wavenumber), taylor_green, or abc (3D Arnold–Beltrami–Childress)",
-                  kind="str", choices=("noise", "taylor_green", "abc")),
-        Parameter("initial_energy", 0.5, "kinetic energy ½⟨|u|²⟩ of the initial condition",
-                  unit="length²/time²", low=0.0),
-        Parameter("initial_peak_wavenumber", 4.0, "peak of the initial 'noise' spectrum "
-                  "E(k) ∝ k⁴ exp(−2 k²/k_p²)", unit="2π/L", low=1.0),
-        Parameter("seed", 0, "seed of the forcing generator when none is passed in", kind="int", low=0),
-    )
-
-    #: Defaults that differ in 3D (the paper's 3D column), used where a key is not given.
-    DIMENSION_DEFAULTS: dict[int, dict[str, Any]] = {
-        3: {"n": 128, "alpha": 0.0, "cfl": 0.3, "dt_max": 0.02},
-    }
-
     # ----------------------------------------------------------------- set-up
+    @staticmethod
+    def parameters(dim: int) -> tuple[Parameter, ...]:
+        """The declarations of a ``dim``-dimensional flow: the shared keys, with that equation's
+        defaults and initial conditions, then the equation's own keys (its forcing)."""
+        if dim not in EQUATIONS:
+            raise ParameterError(f"parameter 'dimension' = {dim!r} is invalid: allowed one of "
+                                 f"{', '.join(map(str, EQUATIONS))}")
+        equation = EQUATIONS[dim]
+        shared = []
+        for p in SHARED_PARAMETERS:
+            if p.name == "dimension":
+                p = dataclasses.replace(p, default=dim)
+            elif p.name == "initial_condition":
+                p = dataclasses.replace(p, choices=("noise",) + equation.ANALYTIC_FLOWS)
+            elif p.name in equation.DEFAULTS:
+                p = dataclasses.replace(p, default=equation.DEFAULTS[p.name])
+            shared.append(p)
+        return tuple(shared) + equation.PARAMETERS
+
     @classmethod
     def resolve_parameters(cls, params: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """Validate ``params`` and fill in the defaults (3D ones where ``dimension`` is 3)."""
+        """Validate a flow section and fill in the defaults of its dimension.
+
+        Refused with a :class:`ParameterError` naming the key: ``length`` (the
+        box side is fixed at 2π), a key of the other dimension's equation, an
+        unknown key (the message lists the allowed ones), a value out of range.
+        """
         given = dict(params or {})
-        dim = resolve(cls.PARAMETERS[:1], {k: v for k, v in given.items() if k == "dimension"},
-                      strict=False).dimension
-        merged = {**cls.DIMENSION_DEFAULTS.get(dim, {}), **given}
-        values = resolve(cls.PARAMETERS, merged, section="flow").as_dict()
-        if values["forcing_k_min"] > values["forcing_k_max"]:
-            raise ParameterError(f"parameter 'forcing_k_min' = {values['forcing_k_min']} is invalid: "
-                                 f"allowed at most forcing_k_max = {values['forcing_k_max']}")
-        ic = values["initial_condition"]
-        if ic == "abc" and dim != 3:
-            raise ParameterError("parameter 'initial_condition' = 'abc' is invalid: allowed only "
-                                 "with dimension 3")
+        dim = _dimension(given)
+        if "length" in given:
+            raise ParameterError(f"parameter 'length' = {given['length']!r} is invalid: the box side "
+                                 f"is fixed at L = 2π ({BOX_LENGTH!r}); remove the key")
+        own = [p.name for p in EQUATIONS[dim].PARAMETERS]
+        for other, equation in EQUATIONS.items():
+            for p in equation.PARAMETERS:
+                if other != dim and p.name in given:
+                    raise ParameterError(f"parameter '{p.name}' is invalid: it belongs to the {other}D "
+                                         f"equation; this flow has dimension {dim} ({dim}D keys: "
+                                         f"{', '.join(own)})")
+        values = resolve(cls.parameters(dim), given, section="flow").as_dict()
+        EQUATIONS[dim].check_parameters(values)
         return values
 
     def __init__(self, params: Mapping[str, Any] | None = None,
@@ -130,23 +153,12 @@ class Flow:
 
     def _build(self, values: dict[str, Any]) -> None:
         self.params = dict(values)
-        self.dim, self.n, self.length = values["dimension"], values["n"], float(values["length"])
-        self.grid = SpectralGrid(self.n, self.dim, self.length)
-        p = values
-        if self.dim == 2:
-            k_cut = self.grid.k_max
-            if p["forcing_k_min"] >= k_cut:
-                raise ParameterError(f"parameter 'forcing_k_min' = {p['forcing_k_min']} is invalid: "
-                                     f"allowed below the dealiasing cut-off n/3 = {k_cut:g}")
-            self.forcing = None if p["forcing_power"] == 0 else BandOUForcing(
-                self.grid, p["forcing_k_min"], p["forcing_k_max"], p["forcing_power"],
-                p["forcing_correlation_time"])
-            self.equation = Vorticity2D(self.grid, p["nu"], p["alpha"], self.forcing, p["threads"])
-        else:
-            self.forcing = None if p["injection_rate"] == 0 else ConstantPowerForcing(
-                self.grid, p["injection_rate"], p["injection_k_max"])
-            self.equation = Velocity3D(self.grid, p["nu"], p["alpha"], self.forcing, p["threads"])
-        name = p["scheme"] if p["scheme"] != "auto" else ("rk3" if self.dim == 2 else "etd_ab2")
+        self.dim, self.n = values["dimension"], values["n"]
+        self.grid = SpectralGrid(self.n, self.dim)
+        self.length = self.grid.length
+        self.equation: Equation = EQUATIONS[self.dim].from_parameters(self.grid, values)
+        self.forcing = self.equation.forcing
+        name = values["scheme"] if values["scheme"] != "auto" else self.equation.DEFAULT_SCHEME
         self.scheme_name = name
         self.scheme = SCHEMES[name](self.equation)
         self.state_hat = np.zeros(self.equation.state_shape, dtype=complex)
@@ -154,41 +166,31 @@ class Flow:
         self.step_index = 0
         self.last_dt = 0.0
         self._fields: np.ndarray | None = None
+        self._tendency0: np.ndarray | None = None
         self._reference: dict[str, float] | None = None
 
     def forcing_start(self) -> None:
         """(Re)draw the forcing from its stationary distribution with :attr:`rng`."""
         if self.forcing is not None:
             self.forcing.start(self.rng)
+            self._fields = None  # the start-of-step explicit terms hold the forcing
 
     def _initial_state(self) -> np.ndarray:
-        g, p = self.grid, self.params
+        g, p, equation = self.grid, self.params, self.equation
         ic = p["initial_condition"]
-        coords = g.coordinates()
-        if ic == "taylor_green":
-            x, y = coords[0], coords[1]
-            if self.dim == 2:
-                u = np.stack([np.sin(x) * np.cos(y), -np.cos(x) * np.sin(y)])
-            else:
-                z = coords[2]
-                u = np.stack([np.sin(x) * np.cos(y) * np.cos(z), -np.cos(x) * np.sin(y) * np.cos(z),
-                              np.zeros_like(x)])
-            u_hat = np.fft.rfftn(u, axes=tuple(range(1, self.dim + 1)))
-        elif ic == "abc":
-            x, y, z = coords
-            u = np.stack([np.sin(z) + np.cos(y), np.sin(x) + np.cos(z), np.sin(y) + np.cos(x)])
-            u_hat = np.fft.rfftn(u, axes=(1, 2, 3))
-        else:
+        axes = tuple(range(1, self.dim + 1))
+        if ic == "noise":
             noise = self.rng.standard_normal((self.dim,) + g.physical_shape)
-            u_hat = np.fft.rfftn(noise, axes=tuple(range(1, self.dim + 1)))
+            u_hat = np.fft.rfftn(noise, axes=axes)
             k = np.sqrt(g.k2)
             kp = p["initial_peak_wavenumber"]
             # per-mode amplitude for E(k) ∝ k⁴ exp(−2k²/kp²): modes per shell ∝ k^{d−1}
             amplitude = k ** ((4.0 - (self.dim - 1)) / 2.0) * np.exp(-(k / kp) ** 2)
             u_hat = u_hat * amplitude
-        state = self.equation.state_from_velocity_hat(u_hat)
-        e = flow_statistics(g, self.equation.velocity_hat(state), self.equation.vorticity_hat(state),
-                            p["nu"], p["alpha"])["energy"]
+        else:
+            u_hat = np.fft.rfftn(equation.analytic_velocity(ic), axes=axes)
+        state = equation.state_from_velocity_hat(u_hat)
+        e = energy(g, equation.velocity_hat(state))
         target = p["initial_energy"]
         return state * (math.sqrt(target / e) if e > 0 else 0.0)
 
@@ -197,11 +199,14 @@ class Flow:
         """Physical ``[u_x, u_y(, u_z), ω (2D) or ω_x, ω_y, ω_z]`` at :attr:`time`.
 
         Shape ``(dim + n_omega, n, …, n)``, float64, C-contiguous, read-only.
-        Computed once per step and cached; the array is a view of a solver
-        buffer, valid until the next :meth:`step` (copy it to keep it).
+        Computed once per step, together with the explicit terms the next
+        :meth:`step` starts from (:meth:`.Equation.explicit_terms_and_fields`),
+        and cached; the array is a view of a solver buffer, valid until the
+        next :meth:`step` (copy it to keep it).
         """
         if self._fields is None:
-            fields = self.equation.physical_fields(self.state_hat).view()
+            self._tendency0 = self.scheme.first_tendency
+            fields = self.equation.explicit_terms_and_fields(self.state_hat, self._tendency0).view()
             fields.flags.writeable = False
             self._fields = fields
         return self._fields
@@ -241,9 +246,8 @@ class Flow:
         dt = float(dt)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"time step must be positive and finite, got {dt}")
-        self.sampling_fields()  # the start-of-step fields: same code path whether sampled or not
-        tendency0 = self.equation.nonlinear_from_fields(self.state_hat, self.scheme.first_tendency)
-        self.scheme.step(self.state_hat, self.time, dt, tendency0=tendency0)
+        self.sampling_fields()  # the start-of-step fields and explicit terms, whether sampled or not
+        self.scheme.step(self.state_hat, self.time, dt, tendency0=self._tendency0)
         if self.forcing is not None:
             self.forcing.advance(dt, self.rng)
         self.time += dt
@@ -262,28 +266,6 @@ class Flow:
                 callback(self)
         return steps
 
-    # ------------------------------------------------------------- set state
-    def set_velocity(self, velocity: np.ndarray) -> None:
-        """Set the state from a physical velocity ``(dim, n, …, n)`` (projected, dealiased)."""
-        u_hat = np.fft.rfftn(np.asarray(velocity, dtype=float), axes=tuple(range(1, self.dim + 1)))
-        self.set_velocity_hat(u_hat)
-
-    def set_velocity_hat(self, velocity_hat: np.ndarray) -> None:
-        """Set the state from spectral velocity (rfft layout); restarts a multistep scheme."""
-        self.state_hat[...] = self.equation.state_from_velocity_hat(velocity_hat)
-        self.scheme.reset()
-        self._fields = None
-
-    def set_vorticity(self, vorticity: np.ndarray) -> None:
-        """2D: set the state from the physical vorticity ``(n, n)`` (dealiased, zero mean)."""
-        if self.dim != 2:
-            raise ValueError("set_vorticity is for 2D flows; use set_velocity in 3D")
-        w_hat = np.fft.rfftn(np.asarray(vorticity, dtype=float)) * self.grid.dealias
-        w_hat[0, 0] = 0.0
-        self.state_hat[...] = w_hat
-        self.scheme.reset()
-        self._fields = None
-
     # ------------------------------------------------------------ diagnostics
     def velocity(self) -> np.ndarray:
         """Physical velocity ``(dim, n, …, n)`` at :attr:`time` (a copy)."""
@@ -291,8 +273,7 @@ class Flow:
 
     def vorticity(self) -> np.ndarray:
         """Physical vorticity: ``(n, n)`` in 2D, ``(3, n, n, n)`` in 3D (a copy)."""
-        w = self.sampling_fields()[self.dim:]
-        return (w[0] if self.dim == 2 else w).copy()
+        return self.equation.vorticity_from_fields(self.sampling_fields()).copy()
 
     def velocity_hat(self) -> np.ndarray:
         """Spectral velocity ``(dim, *spectral_shape)``."""
@@ -377,17 +358,22 @@ class Flow:
         """Restore a :meth:`save` d flow; ``overrides`` may change everything but the grid.
 
         Keys equal to the saved values are accepted (a run file's whole
-        ``flow`` section may be passed); ``dimension``/``n``/``length`` must
-        match; initial-condition keys are ignored (the state comes from the
-        file); a different ``seed`` reseeds the forcing generator; changed
-        forcing parameters restart the forcing from the generator.
+        ``flow`` section may be passed); ``dimension``/``n`` must match;
+        initial-condition keys are ignored (the state comes from the file); a
+        different ``seed`` reseeds the forcing generator; changed forcing
+        parameters restart the forcing from the generator. The overrides are
+        checked like any flow section (no ``length``, no key of the other
+        dimension); the saved parameters of older files may hold such keys
+        (``length``, the other equation's defaults), which are dropped.
         """
         with np.load(path, allow_pickle=False) as data:
             saved = json.loads(str(data["params"]))
+            accepted = {p.name for p in cls.parameters(_dimension(saved))}
+            saved = {k: v for k, v in saved.items() if k in accepted}
             overrides = dict(overrides or {})
-            for key in _SHAPE_KEYS:
+            for key in _GRID_KEYS:
                 if key in overrides and key in saved:
-                    value = resolve([p for p in cls.PARAMETERS if p.name == key], {key: overrides[key]}
+                    value = resolve([p for p in SHARED_PARAMETERS if p.name == key], {key: overrides[key]}
                                     ).as_dict()[key]
                     if value != saved[key]:
                         raise ParameterError(f"parameter '{key}' = {overrides[key]!r} is invalid: the "
@@ -409,7 +395,7 @@ class Flow:
                 bit = getattr(np.random, rng_info["name"])()
                 bit.state = rng_info["state"]
                 flow.rng = np.random.Generator(bit)
-            forcing_changed = any(values[k] != saved.get(k) for k in _FORCING_KEYS)
+            forcing_changed = any(values[p.name] != saved.get(p.name) for p in flow.equation.PARAMETERS)
             if flow.forcing is not None:
                 keys = [k for k in data.files if k.startswith("forcing_")]
                 if keys and not forcing_changed:

@@ -5,18 +5,20 @@
 on the periodic box, pseudospectrally (Canuto et al., *Spectral methods*).
 The state is ``vorticity_hat`` (rfft of ω, shape ``(n, n//2+1)``). The
 stiff part is diagonal, ``L = −(ν k² + α)``, and handled exactly by the time
-scheme; :meth:`Vorticity2D.nonlinear` returns the explicit terms
+scheme; :meth:`Vorticity2D.explicit_terms` returns the explicit terms
 ``−(u·∇ω)`` (2/3-dealiased) ``+ F_ω``.
 
 One evaluation costs five real FFTs: four inverse (u, v, ∂xω, ∂yω, one
 batched plan) and one forward (u ∂xω + v ∂yω). The evaluation at the start
 of a step uses a five-field plan ``u, v, ω, ∂xω, ∂yω`` instead, whose first
 three fields are exactly the stacked sampling fields the swimmers need
-(:meth:`Vorticity2D.physical_fields`), so handing them out costs one FFT per
-step instead of three.
+(:meth:`Vorticity2D.explicit_terms_and_fields` returns them with the
+explicit terms), so handing them out costs one FFT per step instead of three.
 """
 
 from __future__ import annotations
+
+from typing import Any, ClassVar, Mapping
 
 import numba
 import numpy as np
@@ -24,6 +26,7 @@ import numpy as np
 from .fft import RealFFT
 from .forcing import BandOUForcing
 from .grid import SpectralGrid
+from .params import Parameter, ParameterError
 
 __all__ = ["Vorticity2D"]
 
@@ -73,9 +76,27 @@ def _tendency(product_hat, keep_x, keep_y, forcing_hat, with_forcing, out):
 
 
 class Vorticity2D:
-    """Linear operator and explicit terms of the 2D vorticity equation."""
+    """Linear operator and explicit terms of the 2D vorticity equation, with its band forcing.
 
-    n_vorticity = 1
+    Implements :class:`~.time_stepping.Equation`; its own parameters are
+    those of the forcing :class:`~.forcing.BandOUForcing` (:attr:`PARAMETERS`).
+    """
+
+    PARAMETERS: ClassVar[tuple[Parameter, ...]] = (
+        Parameter("forcing_k_min", 3.0, "lowest forced wavenumber |k| of the random band forcing",
+                  unit="2π/L", low=1.0),
+        Parameter("forcing_k_max", 5.0, "highest forced wavenumber |k| of the random band forcing",
+                  unit="2π/L", low=1.0),
+        Parameter("forcing_power", 0.04, "nominal energy injection rate P of the band forcing "
+                  "(white-noise limit; the measured rate is the diagnostic injection_rate; 0: unforced)",
+                  unit="length²/time³", low=0.0),
+        Parameter("forcing_correlation_time", 0.05, "Ornstein–Uhlenbeck correlation time τ_f "
+                  "of the band forcing", unit="time", low=0.0, low_open=True),
+    )
+    #: The paper's 2D table is the shared defaults themselves.
+    DEFAULTS: ClassVar[Mapping[str, Any]] = {}
+    DEFAULT_SCHEME: ClassVar[str] = "rk3"
+    ANALYTIC_FLOWS: ClassVar[tuple[str, ...]] = ("taylor_green",)
 
     def __init__(self, grid: SpectralGrid, nu: float, alpha: float,
                  forcing: BandOUForcing | None = None, threads: int = 1) -> None:
@@ -84,18 +105,39 @@ class Vorticity2D:
         self.grid, self.nu, self.alpha, self.forcing = grid, float(nu), float(alpha), forcing
         self.linear = -(self.nu * grid.k2 + self.alpha)
         self.state_shape = grid.spectral_shape
-        self._kx = np.ascontiguousarray(grid.k[0].ravel())
-        self._ky = np.ascontiguousarray(grid.k[1].ravel())
+        self._kx, self._ky = grid.k_axes
+        self._keep_x, self._keep_y = grid.kept_axes
         self._inv_k2 = np.ascontiguousarray(grid.inv_k2)
-        n = grid.n
-        idx = np.abs(np.fft.fftfreq(n, 1.0 / n))
-        self._keep_x = 3 * idx < n
-        self._keep_y = 3 * np.arange(n // 2 + 1) < n
         self._scale = 1.0 / grid.normalisation
+        n = grid.n
         self._stage_fft = RealFFT(n, 2, batch=4, threads=threads)
         self._start_fft = RealFFT(n, 2, batch=5, threads=threads)
         self._product_fft = RealFFT(n, 2, batch=1, threads=threads)
         self._no_forcing = np.zeros((1, 1), dtype=complex)
+
+    # ------------------------------------------------------------ parameters
+    @classmethod
+    def check_parameters(cls, values: Mapping[str, Any]) -> None:
+        """The forcing band must not be empty: ``forcing_k_min <= forcing_k_max``."""
+        if values["forcing_k_min"] > values["forcing_k_max"]:
+            raise ParameterError(f"parameter 'forcing_k_min' = {values['forcing_k_min']} is invalid: "
+                                 f"allowed at most forcing_k_max = {values['forcing_k_max']}")
+
+    @classmethod
+    def from_parameters(cls, grid: SpectralGrid, values: Mapping[str, Any]) -> "Vorticity2D":
+        """The equation and its band forcing (none if ``forcing_power`` is 0) from resolved flow parameters.
+
+        The band must start below the dealiasing cut-off ``n/3``, which only
+        the grid knows (hence checked here, not in :meth:`check_parameters`).
+        """
+        k_cut = grid.k_max
+        if values["forcing_k_min"] >= k_cut:
+            raise ParameterError(f"parameter 'forcing_k_min' = {values['forcing_k_min']} is invalid: "
+                                 f"allowed below the dealiasing cut-off n/3 = {k_cut:g}")
+        forcing = None if values["forcing_power"] == 0 else BandOUForcing(
+            grid, values["forcing_k_min"], values["forcing_k_max"], values["forcing_power"],
+            values["forcing_correlation_time"])
+        return cls(grid, values["nu"], values["alpha"], forcing, values["threads"])
 
     # ----------------------------------------------------------- explicit terms
     def _finish(self, fields: np.ndarray, o: int, out: np.ndarray) -> np.ndarray:
@@ -107,23 +149,27 @@ class Vorticity2D:
                   forcing is not None, out)
         return out
 
-    def nonlinear(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+    def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
         """``out ← −(u·∇ω)`` (dealiased) ``+ F_ω`` at ``state_hat``; ``t`` unused (F_ω is step-constant)."""
         fft = self._stage_fft
         _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral, False)
         fft.backward()
         return self._finish(fft.physical, 2, out)
 
-    def physical_fields(self, state_hat: np.ndarray) -> np.ndarray:
-        """Physical ``[u, v, ω]`` (a view of an internal buffer, valid until the next call)."""
+    def explicit_terms_and_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out ← N(state_hat)``; returns physical ``[u, v, ω]`` (a view of a buffer, valid until the next call).
+
+        One five-field inverse transform ``u, v, ω, ∂xω, ∂yω`` serves both.
+        """
         fft = self._start_fft
         _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral, True)
         fft.backward()
+        self._finish(fft.physical, 3, out)
         return fft.physical[:3]
 
-    def nonlinear_from_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Explicit terms at ``state_hat``, whose fields the last :meth:`physical_fields` computed."""
-        return self._finish(self._start_fft.physical, 3, out)
+    def vorticity_from_fields(self, fields: np.ndarray) -> np.ndarray:
+        """``ω`` of the sampling fields ``[u, v, ω]``: shape ``(n, n)``."""
+        return fields[2]
 
     # ------------------------------------------------------------ conversions
     def velocity_hat(self, state_hat: np.ndarray) -> np.ndarray:
@@ -142,6 +188,13 @@ class Vorticity2D:
         w = (1j * g.k[0] * velocity_hat[1] - 1j * g.k[1] * velocity_hat[0]) * g.dealias
         w[0, 0] = 0.0
         return w
+
+    def analytic_velocity(self, name: str) -> np.ndarray:
+        """``taylor_green``: ``u = (sin x cos y, −cos x sin y)``, a steady Euler flow (k² = 2)."""
+        if name != "taylor_green":
+            raise ValueError(f"no analytic 2D flow {name!r}; known: {', '.join(self.ANALYTIC_FLOWS)}")
+        x, y = self.grid.coordinates()
+        return np.stack([np.sin(x) * np.cos(y), -np.cos(x) * np.sin(y)])
 
     def injection_rate(self, state_hat: np.ndarray) -> float:
         """``⟨u·f⟩`` of the forcing at ``state_hat`` (0 without forcing)."""

@@ -7,18 +7,20 @@ fields, ``P(a)_k = a_k − k (k·a_k)/k²``; it eliminates the pressure (which,
 in rotational form, absorbs ``|u|²/2``). The state is ``velocity_hat``,
 shape ``(3, n, n, n//2+1)``. The stiff part is diagonal,
 ``L = −(ν k² + α)`` (``α = 0`` in the paper's 3D runs), handled exactly by
-the time scheme; :meth:`Velocity3D.nonlinear` returns ``P[u × ω]``
+the time scheme; :meth:`Velocity3D.explicit_terms` returns ``P[u × ω]``
 (2/3-dealiased) plus the large-scale forcing ``f`` of
 :class:`~.forcing.ConstantPowerForcing`.
 
 One evaluation costs nine real FFTs: six inverse (u and ω, one batched plan)
 and three forward (u × ω). The six physical fields ``[u_x, u_y, u_z, ω_x,
 ω_y, ω_z]`` are exactly the swimmers' stacked sampling fields, so
-:meth:`Velocity3D.physical_fields` followed by
-:meth:`Velocity3D.nonlinear_from_fields` hands them out at no extra cost.
+:meth:`Velocity3D.explicit_terms_and_fields` hands them out with the explicit
+terms at no extra cost.
 """
 
 from __future__ import annotations
+
+from typing import Any, ClassVar, Mapping
 
 import numba
 import numpy as np
@@ -26,6 +28,7 @@ import numpy as np
 from .fft import RealFFT
 from .forcing import ConstantPowerForcing
 from .grid import SpectralGrid
+from .params import Parameter
 
 __all__ = ["Velocity3D"]
 
@@ -110,9 +113,23 @@ def _project(c_hat, kx, ky, kz, keep_x, keep_y, keep_z, out):
 
 
 class Velocity3D:
-    """Linear operator and explicit terms of 3D incompressible Navier–Stokes."""
+    """Linear operator and explicit terms of 3D incompressible Navier–Stokes, with its forcing.
 
-    n_vorticity = 3
+    Implements :class:`~.time_stepping.Equation`; its own parameters are
+    those of the forcing :class:`~.forcing.ConstantPowerForcing`
+    (:attr:`PARAMETERS`), and :attr:`DEFAULTS` holds the paper's 3D column.
+    """
+
+    PARAMETERS: ClassVar[tuple[Parameter, ...]] = (
+        Parameter("injection_rate", 0.004, "constant energy injection rate ε at |k| <= injection_k_max "
+                  "(0: unforced)", unit="length²/time³", low=0.0),
+        Parameter("injection_k_max", 3.0, "forced shells 0 < |k| <= injection_k_max",
+                  unit="2π/L", low=1.0),
+    )
+    #: The paper's 3D table: 128³, no friction; a smaller Courant number for AB2 (docs/flow.md).
+    DEFAULTS: ClassVar[Mapping[str, Any]] = {"n": 128, "alpha": 0.0, "cfl": 0.3, "dt_max": 0.02}
+    DEFAULT_SCHEME: ClassVar[str] = "etd_ab2"
+    ANALYTIC_FLOWS: ClassVar[tuple[str, ...]] = ("taylor_green", "abc")
 
     def __init__(self, grid: SpectralGrid, nu: float, alpha: float = 0.0,
                  forcing: ConstantPowerForcing | None = None, threads: int = 1) -> None:
@@ -121,13 +138,31 @@ class Velocity3D:
         self.grid, self.nu, self.alpha, self.forcing = grid, float(nu), float(alpha), forcing
         self.linear = -(self.nu * grid.k2 + self.alpha)
         self.state_shape = (3,) + grid.spectral_shape
-        self._k = tuple(np.ascontiguousarray(c.ravel()) for c in grid.k)
-        n = grid.n
-        idx = np.abs(np.fft.fftfreq(n, 1.0 / n))
-        self._keep = (3 * idx < n, 3 * idx < n, 3 * np.arange(n // 2 + 1) < n)
+        self._k = grid.k_axes
+        self._keep = grid.kept_axes
         self._scale = 1.0 / grid.normalisation
+        n = grid.n
         self._fields_fft = RealFFT(n, 3, batch=6, threads=threads)
         self._product_fft = RealFFT(n, 3, batch=3, threads=threads)
+
+    # ------------------------------------------------------------ parameters
+    @classmethod
+    def check_parameters(cls, values: Mapping[str, Any]) -> None:
+        """Nothing to cross-check (each key has its own range)."""
+
+    @classmethod
+    def from_parameters(cls, grid: SpectralGrid, values: Mapping[str, Any]) -> "Velocity3D":
+        """The equation and its constant-power forcing (none if ``injection_rate`` is 0)."""
+        forcing = None if values["injection_rate"] == 0 else ConstantPowerForcing(
+            grid, values["injection_rate"], values["injection_k_max"])
+        return cls(grid, values["nu"], values["alpha"], forcing, values["threads"])
+
+    # ----------------------------------------------------------- explicit terms
+    def _fields(self, state_hat: np.ndarray) -> np.ndarray:
+        fft = self._fields_fft
+        _spectral_fields(state_hat, *self._k, self._keep[0], self._keep[1], self._scale, fft.spectral)
+        fft.backward()
+        return fft.physical
 
     def _finish(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
         _cross(self._fields_fft.physical, self._product_fft.physical)
@@ -137,21 +172,24 @@ class Velocity3D:
             self.forcing.add_to(out, state_hat)
         return out
 
-    def physical_fields(self, state_hat: np.ndarray) -> np.ndarray:
-        """Physical ``[u_x, u_y, u_z, ω_x, ω_y, ω_z]`` (internal buffer, valid until the next evaluation)."""
-        fft = self._fields_fft
-        _spectral_fields(state_hat, *self._k, self._keep[0], self._keep[1], self._scale, fft.spectral)
-        fft.backward()
-        return fft.physical
-
-    def nonlinear(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+    def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
         """``out ← P[u × ω]`` (dealiased) ``+ f`` at ``state_hat``; ``t`` unused."""
-        self.physical_fields(state_hat)
+        self._fields(state_hat)
         return self._finish(state_hat, out)
 
-    def nonlinear_from_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Explicit terms at ``state_hat``, whose fields the last :meth:`physical_fields` computed."""
-        return self._finish(state_hat, out)
+    def explicit_terms_and_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out ← N(state_hat)``; returns physical ``[u_x, u_y, u_z, ω_x, ω_y, ω_z]``.
+
+        The fields are the inverse transforms ``N`` is made of (a view of a
+        buffer, valid until the next evaluation): handing them out is free.
+        """
+        fields = self._fields(state_hat)
+        self._finish(state_hat, out)
+        return fields
+
+    def vorticity_from_fields(self, fields: np.ndarray) -> np.ndarray:
+        """``ω`` of the sampling fields ``[u, ω]``: shape ``(3, n, n, n)``."""
+        return fields[3:]
 
     # ------------------------------------------------------------ conversions
     def velocity_hat(self, state_hat: np.ndarray) -> np.ndarray:
@@ -172,6 +210,17 @@ class Velocity3D:
         u = np.stack([(velocity_hat[i] - k[i] * div) * g.dealias for i in range(3)])
         u[:, 0, 0, 0] = 0.0
         return u
+
+    def analytic_velocity(self, name: str) -> np.ndarray:
+        """``taylor_green`` ``(sin x cos y cos z, −cos x sin y cos z, 0)`` or ``abc``
+        (Arnold–Beltrami–Childress, A = B = C = 1: ``(sin z + cos y, sin x + cos z, sin y + cos x)``, ω = u)."""
+        x, y, z = self.grid.coordinates()
+        if name == "taylor_green":
+            return np.stack([np.sin(x) * np.cos(y) * np.cos(z), -np.cos(x) * np.sin(y) * np.cos(z),
+                             np.zeros_like(x)])
+        if name == "abc":
+            return np.stack([np.sin(z) + np.cos(y), np.sin(x) + np.cos(z), np.sin(y) + np.cos(x)])
+        raise ValueError(f"no analytic 3D flow {name!r}; known: {', '.join(self.ANALYTIC_FLOWS)}")
 
     def injection_rate(self, state_hat: np.ndarray) -> float:
         """``⟨u·f⟩`` (``ε`` when the forced shells carry energy, 0 without forcing)."""

@@ -27,18 +27,43 @@ number of draws every step).
 injection rate ``⟨u·f⟩ = ε`` exactly at every evaluation (e.g. Lamorgese,
 Caughey & Pope 2005, *Phys. Fluids* 17, 015106). The force is solenoidal
 because ``u`` is, and it is deterministic.
+
+Both have the :class:`Forcing` interface the flow drives (start, advance,
+state for save/load, measured injection rate); each equation builds its own
+from its parameters (:meth:`~.flow2d.Vorticity2D.from_parameters`,
+:meth:`~.flow3d.Velocity3D.from_parameters`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from .grid import SpectralGrid
 
-__all__ = ["BandOUForcing", "ConstantPowerForcing"]
+__all__ = ["Forcing", "BandOUForcing", "ConstantPowerForcing"]
+
+
+@runtime_checkable
+class Forcing(Protocol):
+    """What the flow asks of a forcing; its random numbers come only from the generator passed in."""
+
+    def start(self, rng: np.random.Generator) -> None:
+        """Draw the initial forcing (from its stationary distribution)."""
+
+    def advance(self, dt: float, rng: np.random.Generator) -> None:
+        """Advance the forcing over the step ``dt`` just made."""
+
+    def injection_rate(self, state_hat: np.ndarray) -> float:
+        """Energy injection rate ``⟨u·f⟩`` at the equation's spectral state."""
+
+    def get_state(self) -> dict[str, Any]:
+        """Arrays to save beside the flow for a bitwise restart."""
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned."""
 
 
 class BandOUForcing:

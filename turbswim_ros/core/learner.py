@@ -175,7 +175,7 @@ class Learner:
             raise ValueError(f"need at least one state and one action, got {num_states}, {num_actions}")
         if rng is not None and seed is not None:
             raise ValueError("give either rng or seed, not both")
-        self.params = resolve(PARAMETERS, params, section="learner")
+        self.params = resolve(PARAMETERS, params, section="learning")
         self._rule = self.params.update_rule
         self._learning_rate, self._discount = self.params.learning_rate, self.params.discount
         self._snapshot_interval = self.params.snapshot_interval

@@ -20,22 +20,23 @@ swimmer id, step), so a swimmer's history never depends on the shard layout.
 
 Conventions. A swimmer re-released at step ``n`` (after an arrival) does not
 move during step ``n``: its new position is first sampled at step ``n + 1``,
-and its clock starts then (``release_time = t_{n+1}``). An arrival of a master
-is a terminal state change (reward at the moment of arrival, no bootstrap).
+and its clock starts then (``release_time = t_{n+1}``). With ``terminal_update``
+(the default) an arrival of a master is a terminal state change (reward at the
+moment of arrival, no bootstrap); without it an arrival reports no state change.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numba
 import numpy as np
 
 from . import random_streams, swimmers
 from .geometry import dimension_tag, separation_one
-from .params import Parameter, ParameterError, resolve
-from .qlearning import TIE_BREAKS, StateChanges, epsilon_greedy
+from .params import Parameter, ParameterError, ParameterSet
+from .qlearning import StateChanges, epsilon_greedy
 from .states import StateSpace, control_row, state_row
 from .statistics import MASTER, NAIVE
 
@@ -106,6 +107,67 @@ class SenseResult:
     observation: Observation
 
 
+def shard_bounds(num_swimmers: int, num_shards: int) -> np.ndarray:
+    """First global id of each shard and the end, ``(num_shards + 1,)`` int64.
+
+    The split of ``[0, num_swimmers)`` into ``num_shards`` slices of near-equal
+    size that every shard, the flow solver and the learner use.
+    """
+    return np.linspace(0, num_swimmers, num_shards + 1).round().astype(np.int64)
+
+
+class PopulationArrays(NamedTuple):
+    """The arrays of one population, one row per swimmer, as the shard's kernels take them.
+
+    A named bundle (a tuple to numba: free to pass, fields by name); built
+    from :class:`_Population` at each call, since ``control``, ``velocity``
+    and ``vorticity`` are replaced between calls.
+    """
+
+    position: np.ndarray
+    direction: np.ndarray
+    target: np.ndarray
+    release_time: np.ndarray
+    previous_velocity: np.ndarray
+    has_history: np.ndarray
+    frozen: np.ndarray
+    control: np.ndarray
+    velocity: np.ndarray
+    vorticity: np.ndarray
+
+
+class _SenseConstants(NamedTuple):
+    """The scalars of a sense pass: :meth:`.StateSpace.sensing_constants`, the box, the arrival rules."""
+
+    omega0: float
+    omega1: float
+    tolerance: float
+    length: float
+    target_radius: float
+    terminal_update: bool
+
+
+class _SenseOutput(NamedTuple):
+    """Per-master results of a sense pass (written by :func:`_sense_kernel`), and the naive arrivals."""
+
+    target_direction: np.ndarray
+    next_state: np.ndarray
+    reward: np.ndarray
+    flags: np.ndarray
+    naive_arrived: np.ndarray
+    observed_position: np.ndarray
+    observed_direction: np.ndarray
+    observed_velocity: np.ndarray
+    observed_vorticity: np.ndarray
+
+    @classmethod
+    def empty(cls, count: int, dim: int, n_omega: int) -> "_SenseOutput":
+        vector = (count, dim)
+        return cls(np.empty(vector), np.empty(count, dtype=np.int64), np.empty(count),
+                   np.empty(count, dtype=np.uint8), np.empty(count, dtype=np.bool_), np.empty(vector),
+                   np.empty(vector), np.empty(vector), np.empty((count, n_omega)))
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.ndarray, i: int,
                      dims: tuple) -> None:
@@ -117,33 +179,59 @@ def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.n
         out[i, 2] = d2 * inverse
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple) -> None:
+    """Row i of ``to`` := row i of ``source``: position, p̂, target, clock, AB2 history, frozen flag.
+
+    The slave := master re-initialisation, written once: after a state change
+    (:func:`_sense_kernel`) and at a release (:meth:`_Population.copy_from`).
+    """
+    for k in range(len(dims)):
+        to.position[i, k] = source.position[i, k]
+        to.direction[i, k] = source.direction[i, k]
+        to.target[i, k] = source.target[i, k]
+        to.previous_velocity[i, k] = source.previous_velocity[i, k]
+    to.release_time[i] = source.release_time[i]
+    to.has_history[i] = source.has_history[i]
+    to.frozen[i] = source.frozen[i]
+
+
 @numba.njit(cache=True, error_model="numpy")
-def _sense_kernel(master_position, master_direction, master_target, master_release_time,
-                  master_previous_velocity, master_has_history, master_frozen,
-                  master_velocity, master_vorticity,
-                  slave_position, slave_direction, slave_target, slave_release_time,
-                  slave_previous_velocity, slave_has_history, slave_frozen,
-                  slave_sampled_velocity, slave_sampled_vorticity,
-                  naive_position, naive_target, naive_frozen,
-                  state, action, omega0, omega1, tolerance, length, target_radius, terminal_update,
-                  target_direction, next_state, reward, flags, naive_arrived,
-                  master_control, slave_control, naive_control, slave_velocity, slave_vorticity,
-                  observed_position, observed_direction, observed_velocity, observed_vorticity, dims):
+def _copy_rows(to: PopulationArrays, source: PopulationArrays, rows: np.ndarray, dims: tuple) -> None:
+    for i in rows:
+        _copy_row(to, source, i, dims)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vorticity, state, action,
+                  constants, out, dims):
     """Everything :meth:`SwimmerShard.sense` computes per swimmer, in one pass over the shard.
 
+    ``master``, ``slave``, ``naive``: :class:`PopulationArrays`, the masters'
+    and naive swimmers' ``velocity``/``vorticity`` being their samples;
+    ``constants``: :class:`_SenseConstants`; ``out``: :class:`_SenseOutput`.
     Per master: the minimum-image T̂ and distance, the arrival test, the state,
     the flags (arrived, state change, terminal change, new action needed),
     the next state (−1 once arrived), the adversarial reward from the slave's
     distance, ô of the held action, and a snapshot for the observation. A
-    state change re-initialises the slave to its master (position, p̂,
-    target, clock, history) together with the flow samples: the slave now
-    sits at ``X`` and must be advanced with ``u(X)``, ``ω(X)``, not with the
-    samples of the position it left. The slave swims naively along its own T̂. Per
-    naive swimmer: T̂ (its ô) and the arrival test. Each swimmer's numbers
-    depend on its own row only.
+    state change re-initialises the slave to its master (:func:`_copy_row`,
+    after the pass: the pass reads a slave row only before) together with the
+    flow samples: the slave now sits at ``X`` and must be advanced with
+    ``u(X)``, ``ω(X)``, not with the samples of the position it left. The
+    slave swims naively along its own T̂. Per naive swimmer: T̂ (its ô) and
+    the arrival test. Each swimmer's numbers depend on its own row only.
     """
     dim = len(dims)  # compile-time constants (geometry.dimension_tag)
     n_omega = 1 if dim == 2 else 3
+    omega0, omega1, tolerance, length, target_radius, terminal_update = constants
+    # Arrays out of the bundles once, here: taken from a tuple inside the loop, each
+    # costs a reference-count update per row (measured 1.6x slower).
+    (master_position, master_direction, master_target, _, _, _, master_frozen, master_control,
+     master_velocity, master_vorticity) = master
+    slave_position, _, slave_target, _, _, _, _, slave_control, slave_velocity, slave_vorticity = slave
+    naive_position, _, naive_target, _, _, _, naive_frozen, naive_control, _, _ = naive
+    (target_direction, next_state, reward, flags, naive_arrived, observed_position, observed_direction,
+     observed_velocity, observed_vorticity) = out
     for i in range(master_position.shape[0]):
         for k in range(dim):
             observed_position[i, k] = master_position[i, k]
@@ -167,19 +255,12 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
 
         s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length, dims)
         reward[i] = slave_distance - distance
-        if changed:  # the slave restarts from its master
+        if changed:  # the slave restarts from its master (kinematics copied after the pass)
             for k in range(dim):
-                slave_position[i, k] = master_position[i, k]
-                slave_direction[i, k] = master_direction[i, k]
-                slave_target[i, k] = master_target[i, k]
-                slave_previous_velocity[i, k] = master_previous_velocity[i, k]
                 slave_control[i, k] = target_direction[i, k]
                 slave_velocity[i, k] = master_velocity[i, k]
             for k in range(n_omega):
                 slave_vorticity[i, k] = master_vorticity[i, k]
-            slave_release_time[i] = master_release_time[i]
-            slave_has_history[i] = master_has_history[i]
-            slave_frozen[i] = master_frozen[i]
         else:
             _store_direction(s0, s1, s2, slave_distance, slave_control, i, dims)
             for k in range(dim):
@@ -191,6 +272,7 @@ def _sense_kernel(master_position, master_direction, master_target, master_relea
         n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length, dims)
         _store_direction(n0, n1, n2, naive_distance, naive_control, i, dims)
         naive_arrived[i] = naive_distance < target_radius and not naive_frozen[i]
+    _copy_rows(slave, master, np.flatnonzero(flags & _CHANGED), dims)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -205,56 +287,60 @@ class _Population:
 
     def __init__(self, ids: np.ndarray, dim: int) -> None:
         count = len(ids)
-        self.ids = ids
-        self.position = np.zeros((count, dim))
-        self.direction = np.zeros((count, dim))
+        self.ids, self.dims = ids, dimension_tag(dim)
+        self.position, self.direction, self.target = (np.zeros((count, dim)) for _ in range(3))
         self.direction[:, 0] = 1.0
-        self.target = np.zeros((count, dim))
         self.release_time = np.zeros(count)
         self.previous_velocity = np.zeros((count, dim))
-        self.has_history = np.zeros(count, dtype=bool)
-        self.frozen = np.zeros(count, dtype=bool)
-        self.control = np.zeros((count, dim))
-        self.velocity = np.zeros((count, dim))
+        self.has_history, self.frozen = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
+        self.control, self.velocity = np.zeros((count, dim)), np.zeros((count, dim))
         self.vorticity = np.zeros((count, 1 if dim == 2 else 3))
 
+    @property
+    def arrays(self) -> PopulationArrays:
+        """The current arrays as one named bundle for the kernels."""
+        return PopulationArrays(self.position, self.direction, self.target, self.release_time,
+                                self.previous_velocity, self.has_history, self.frozen, self.control,
+                                self.velocity, self.vorticity)
+
     def copy_from(self, other: "_Population", mask: np.ndarray) -> None:
-        """Re-initialise the selected swimmers to ``other``'s (slave := master)."""
-        for name in ("position", "direction", "target", "release_time", "previous_velocity",
-                     "has_history", "frozen"):
-            getattr(self, name)[mask] = getattr(other, name)[mask]
+        """Re-initialise the selected swimmers (boolean mask or row indices) to ``other``'s (slave := master)."""
+        mask = np.asarray(mask)
+        rows = np.flatnonzero(mask) if mask.dtype == np.bool_ else mask.astype(np.int64, copy=False)
+        _copy_rows(self.arrays, other.arrays, rows, self.dims)
+
+
+def _with_defaults(params: Mapping[str, Any] | ParameterSet | None) -> ParameterSet:
+    """The swimmers section as given (already resolved), with the defaults of :data:`PARAMETERS` filled in."""
+    given = params.as_dict() if hasattr(params, "as_dict") else dict(params or {})
+    return ParameterSet(PARAMETERS, {p.name: given.get(p.name, p.default) for p in PARAMETERS})
 
 
 class SwimmerShard:
     """The swimmers of global ids ``[first, last)`` of both populations.
 
-    Parameters are those of :data:`PARAMETERS`; ``state_space`` gives states
-    and actions; ``seed`` keys the counter-based streams;
-    ``flow_statistics`` (u_rms, omega_rms) turn the dimensionless controls
-    into V_s, B and ω₀; ``epsilon`` and ``tie_break`` are the learning section's ε-greedy
-    settings (:mod:`.qlearning`).
+    ``params``: the swimmers section (:data:`PARAMETERS`), resolved where the
+    configuration is loaded (:func:`.params.resolve`), as a mapping or a
+    resolved set; missing keys take their defaults, values are not checked
+    again. ``state_space`` gives states and actions; ``seed`` keys the
+    counter-based streams; the flow statistics ``u_rms``, ``omega_rms`` turn
+    the dimensionless controls into V_s, B and ω₀; ``epsilon`` and
+    ``tie_break`` are the learning section's ε-greedy settings (resolved,
+    :mod:`.qlearning`).
     """
 
-    def __init__(self, params: Mapping | None, state_space: StateSpace, *, dim: int, length: float,
-                 seed: int, u_rms: float, omega_rms: float, epsilon: float,
+    def __init__(self, params: Mapping[str, Any] | ParameterSet | None, state_space: StateSpace, *,
+                 dim: int, length: float, seed: int, u_rms: float, omega_rms: float, epsilon: float,
                  shard_id: int = 0, num_shards: int = 1, time: float = 0.0,
                  tie_break: str = "random") -> None:
-        self.params = resolve(PARAMETERS, params, section="swimmers")
+        self.params = _with_defaults(params)
         if not 0 <= shard_id < num_shards:
             raise ParameterError(f"parameter 'shard_id' = {shard_id!r} is invalid: allowed an integer "
                                  f"in [0, {num_shards - 1}] (num_shards = {num_shards})")
-        if not 0.0 <= epsilon <= 1.0:
-            raise ParameterError(f"parameter 'epsilon' = {epsilon!r} is invalid: allowed [0, 1]")
-        if not (u_rms > 0 and omega_rms > 0):
-            raise ParameterError("flow statistics u_rms and omega_rms must be positive to set "
-                                 f"V_s and B (got u_rms={u_rms}, omega_rms={omega_rms})")
         self.state_space = state_space
         self.dim, self.length, self.seed = dim, float(length), int(seed)
         self.shard_id, self.num_shards = shard_id, num_shards
         self.epsilon = float(epsilon)
-        if tie_break not in TIE_BREAKS:
-            raise ParameterError(f"parameter 'tie_break' = {tie_break!r} is invalid: allowed one of "
-                                 f"{', '.join(TIE_BREAKS)}")
         self.tie_break = tie_break
         self.omega_rms = float(omega_rms)
         self.swim_speed, self.reorientation_time = swimmers.physical_controls(
@@ -262,10 +348,11 @@ class SwimmerShard:
         self.release_distance = self.params.release_distance * self.length
         self.target_radius = self.params.target_radius * self.length
         self.controller = self.params.controller
-        self._sensing_constants = state_space.sensing_constants(self.omega_rms)
+        self._constants = _SenseConstants(*state_space.sensing_constants(self.omega_rms), self.length,
+                                          self.target_radius, bool(self.params.terminal_update))
         self._dims = dimension_tag(dim)
 
-        bounds = np.linspace(0, self.params.num_swimmers, num_shards + 1).round().astype(np.int64)
+        bounds = shard_bounds(self.params.num_swimmers, num_shards)
         ids = np.arange(bounds[shard_id], bounds[shard_id + 1], dtype=np.uint64)
         self.master = _Population(ids, dim)
         self.slave = _Population(ids, dim)
@@ -313,48 +400,29 @@ class SwimmerShard:
         naive.velocity, naive.vorticity = samples[2 * count:, :dim], samples[2 * count:, dim:]
         slave_rows = samples[count:2 * count]
 
-        target_direction = np.empty((count, dim))
-        next_state = np.empty(count, dtype=np.int64)
-        reward = np.empty(count)
-        flags = np.empty(count, dtype=np.uint8)
-        naive_arrived = np.empty(count, dtype=np.bool_)
-        observed = (np.empty((count, dim)), np.empty((count, dim)), np.empty((count, dim)),
-                    np.empty(master.vorticity.shape))
-        _sense_kernel(master.position, master.direction, master.target, master.release_time,
-                      master.previous_velocity, master.has_history, master.frozen,
-                      master.velocity, master.vorticity,
-                      slave.position, slave.direction, slave.target, slave.release_time,
-                      slave.previous_velocity, slave.has_history, slave.frozen,
-                      slave_rows[:, :dim], slave_rows[:, dim:],
-                      naive.position, naive.target, naive.frozen,
-                      self.state, self.action, *self._sensing_constants, self.length,
-                      self.target_radius, bool(self.params.terminal_update),
-                      target_direction, next_state, reward, flags, naive_arrived,
-                      master.control, slave.control, naive.control, slave.velocity, slave.vorticity,
-                      *observed, self._dims)
+        out = _SenseOutput.empty(count, dim, master.vorticity.shape[1])
+        _sense_kernel(master.arrays, slave.arrays, naive.arrays, slave_rows[:, :dim], slave_rows[:, dim:],
+                      self.state, self.action, self._constants, out, self._dims)
+        target_direction, next_state, reward, flags, naive_arrived = out[:5]
 
         arrived_master = np.flatnonzero(flags & _ARRIVED)
         arrived_naive = np.flatnonzero(naive_arrived)
         arrivals = self._arrivals(time, arrived_master, arrived_naive)
         reported = np.flatnonzero(flags & (_CHANGED | _TERMINAL))
-        state_changes = StateChanges(
-            step=step,
-            swimmer_id=master.ids[reported],
-            previous_state=self.state[reported],
-            action=self.action[reported],
-            next_state=next_state[reported],
-            reward=reward[reported],
-            terminal=(flags[reported] & _TERMINAL) != 0,
-        )
+        state_changes = StateChanges(step=step, swimmer_id=master.ids[reported],
+                                     previous_state=self.state[reported], action=self.action[reported],
+                                     next_state=next_state[reported], reward=reward[reported],
+                                     terminal=(flags[reported] & _TERMINAL) != 0)
         self.state = next_state
         # New actions on a state change and for masters sensed for the first time.
         choose = np.flatnonzero(flags & _CHOOSE)
         if choose.size:
             self.action[choose] = self._choose_actions(next_state[choose], master.ids[choose], step, q)
             _control_of_rows(choose, self.action, target_direction, master.vorticity,
-                             self._sensing_constants[2], master.control, self._dims)
-        observation = Observation(step, time, master.ids, observed[0], observed[1], target_direction,
-                                  observed[2], observed[3], next_state.copy())
+                             self._constants.tolerance, master.control, self._dims)
+        observation = Observation(step, time, master.ids, out.observed_position, out.observed_direction,
+                                  target_direction, out.observed_velocity, out.observed_vorticity,
+                                  next_state.copy())
 
         # Re-release arrived swimmers; they sit still this step (sampled first at step + 1).
         if arrived_master.size:
@@ -380,11 +448,9 @@ class SwimmerShard:
     def advance(self, dt: float) -> None:
         """Integrate eqs. (3)–(4) of every swimmer over ``dt`` with the samples of :meth:`sense`.
 
-        The fluid velocity is integrated by second-order Adams–Bashforth on
-        its sampled history; the swimming term ``V_s p̂`` by the midpoint rule,
-        with ``p̂(t + dt/2)`` from the exact orientation flow over half a step,
-        so B = 0 swims exactly along ô and both parts are second order
-        (:func:`.swimmers.advance_population`, one in-place pass per population).
+        One in-place pass per population (:func:`.swimmers.advance_population`:
+        AB2 on the sampled u, midpoint swimming with p̂ from two Strang half
+        steps; its module docstring says how accurate that is).
         """
         for pop in self.populations:
             swimmers.advance_population(pop.position, pop.direction, pop.previous_velocity,

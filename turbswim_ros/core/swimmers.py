@@ -1,39 +1,48 @@
-"""Integration of the swimmer equations (3)–(4) of the paper, for a batch, in 2D and 3D.
+"""Integration of the swimmer equations (3)–(4) of the paper, for a population, in 2D and 3D.
 
     dX/dt = u(X, t) + V_s p̂                                        (3)
     dp̂/dt = (1/2B) [ô − (ô·p̂) p̂] + ½ ω × p̂                          (4)
 
 (Pedley & Kessler's gyrotactic swimmer with the gravity direction replaced by
 the control direction ô.) The flow is sampled once per flow step, at the
-swimmers' positions at the start of the step; u, ω and ô are then held fixed
-over the step.
+swimmers' positions ``X_n`` at the start of the step; u(X_n), ω(X_n) and ô
+are then held over the step.
 
-Positions: variable-step second-order Adams–Bashforth on the swimmer velocity
-``v = u(X) + V_s p̂`` (the velocity of the previous step is kept by the caller),
+The scheme that runs (:func:`advance_population`, one fused numba pass per
+population, per swimmer):
 
-    X_{n+1} = X_n + Δt [(1 + r/2) v_n − (r/2) v_{n−1}],   r = Δt / Δt_prev,
+1. ``p̂(t + Δt/2)`` by one Strang step of Δt/2 (below);
+2. ``X_{n+1} = X_n + Δt [(1 + r/2) u_n − (r/2) u_{n−1}] + V_s Δt p̂(t + Δt/2)``,
+   ``r = Δt/Δt_prev``, wrapped into the box: variable-step second-order
+   Adams–Bashforth on the sampled fluid velocity (forward Euler on the first
+   step after a (re)release, when there is no history) and the midpoint rule
+   on the swimming term; u_n becomes the history of the next step;
+3. ``p̂(t + Δt)`` by a second Strang step of Δt/2 with the same coefficients.
 
-and forward Euler on the first step after a (re)release, when there is no
-history. Orientation: Strang splitting (Strang 1968) of the two exactly
-solvable parts of eq. (4) with u, ω, ô frozen over the step,
+A Strang step of length h (Strang 1968) composes the two exactly solvable
+parts of eq. (4) with ω and ô frozen, ``p̂ → A(h/2) ∘ R(h) ∘ A(h/2) p̂``:
+``R(t)`` is the rigid rotation ``dp̂/dt = ½ ω × p̂`` (by the angle |ω| t/2
+about ω), ``A(t)`` the exact alignment with a fixed ô,
+``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]``, along which ``tan(θ/2)`` decays as
+``exp(−t/2B)`` (θ the angle between p̂ and ô). The alignment is the outer
+operator so that B → 0 is continuous: B = 0 gives p̂ = ô exactly (so such a
+swimmer swims exactly along ô), and B = ∞ leaves the pure rotation.
 
-    p̂_{n+1} = A(Δt/2) ∘ R(Δt) ∘ A(Δt/2) p̂_n,
-
-where ``R(t)`` is the rigid rotation ``dp̂/dt = ½ ω × p̂`` (by the angle
-``|ω| t / 2`` about ω: a planar rotation in 2D, Rodrigues' formula in 3D) and
-``A(t)`` the exact alignment with a fixed ô, ``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]``,
-along which ``tan(θ/2)`` decays as ``exp(−t/2B)`` (θ the angle between p̂ and
-ô). The alignment is the outer operator so that B → 0 is continuous: B = 0
-gives p̂ = ô exactly, and B = ∞ leaves the pure rotation. Both parts preserve
-|p̂| = 1; the result is renormalised against round-off.
-
-In 2D the Strang step is evaluated in homogeneous half-angle coordinates
+2D runs the Strang step in homogeneous half-angle coordinates
 ``u ∝ (cos θ/2, sin θ/2)`` of p̂ relative to ô, in which both exact flows are
 linear: ``A(t)`` is ``diag(1, exp(−t/2B))`` and ``R(t)`` the rotation of u by
-``ω t/4``. One step is then a 2×2 matrix (one sin/cos pair, shared by the two
-half steps of :func:`advance_population`) and p̂ is read back as
-``cos θ ô + sin θ ô⊥``: the same composition of exact flows, without the
-square roots and divisions of the vector form (3D keeps the vector form).
+``ω t/4``. A step is a 2×2 matrix M (one cos/sin pair per swimmer and flow
+step, shared by both half steps, which compose in u: ``p̂(t + Δt)`` is read
+from ``M M u``), and p̂ is read back as ``cos θ ô + sin θ ô⊥``, a unit vector
+by construction. 3D keeps the vector form: Rodrigues' rotation and the
+closed-form alignment, renormalised against round-off.
+
+Accuracy. With ω and ô frozen, each Strang step is second order and exact in
+its two limits (ω = 0: the exact alignment; B = ∞: the exact rotation); AB2 is
+second order on the sampled u. But ω is sampled only at X_n and held over the
+step, not followed along the path: where ω varies along a trajectory the
+orientation, and through the midpoint p̂ the position, are only first order
+in Δt (issue #12).
 
 Release and arrival (caption of the paper's trapping figure): targets uniform in the box, the
 swimmer placed at torus distance ``r₀`` (default L/3) from its target in a
@@ -56,9 +65,9 @@ from .params import ParameterError
 from .random_streams import unit_vectors
 
 __all__ = [
-    "RELEASE_UNIFORMS", "physical_controls", "swimmer_velocity", "advance_positions",
-    "advance_orientation", "instant_alignment", "rotate", "align", "release", "arrived",
-    "alignment_factor", "advance_population", "cos_sin", "SMALL_ANGLE",
+    "RELEASE_UNIFORMS", "physical_controls", "release", "arrived", "alignment_factor",
+    "advance_population", "orientation_start", "orientation_step", "position_step", "cos_sin",
+    "SMALL_ANGLE",
 ]
 
 #: Uniforms one release needs per swimmer: target (dim), placement direction, p̂ (dim − 1 each).
@@ -83,16 +92,11 @@ def physical_controls(swim_speed_ratio: float, reorientation_ratio: float, u_rms
     return float(swim_speed_ratio) * float(u_rms), float(reorientation_ratio) / float(omega_rms)
 
 
-def swimmer_velocity(flow_velocity: np.ndarray, direction: np.ndarray, swim_speed: float) -> np.ndarray:
-    """Right-hand side of eq. (3): ``u(X) + V_s p̂``, shape ``(count, dim)``."""
-    return np.asarray(flow_velocity, dtype=np.float64) + swim_speed * np.asarray(direction, dtype=np.float64)
-
-
-# -- per-swimmer kernels ------------------------------------------------------------------------
+# -- per-swimmer steps --------------------------------------------------------------------------
 # Helpers take and return scalars (or work on one row ``i`` in place) and are
-# inlined into the loops below; loops over components stay in the kernels
-# themselves (an inlined helper holding a loop measured up to 2x slower). The
-# arithmetic of a swimmer is the same in any batch (no fastmath, no
+# inlined into the kernel loop. The dimension is the compile-time ``dims`` tag
+# (geometry.dimension_tag), so each dimension compiles without the other's
+# code. The arithmetic of a swimmer is the same in any batch (no fastmath, no
 # reductions across swimmers), hence shard-independent.
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _ab2_increment(v: float, v_previous: float, history: bool, half_ratio: float) -> float:
@@ -101,31 +105,44 @@ def _ab2_increment(v: float, v_previous: float, history: bool, half_ratio: float
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _normalise(p: np.ndarray, i: int, dim: int) -> None:
+def position_step(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
+                  direction: np.ndarray, i: int, dt: float, swim: float, history: bool,
+                  half_ratio: float, length: float, dims: tuple) -> None:
+    """Step 2 of the scheme (module docstring) for row i, in place.
+
+    ``X ← wrap(wrap(X + Δt·AB2(u)) + swim·p̂)`` with ``swim = V_s Δt`` and p̂
+    the row's current direction (the midpoint one in the fused kernel); AB2
+    where ``history`` (with ``half_ratio = r/2``), Euler otherwise. The
+    sampled u becomes ``previous_velocity``.
+    """
+    for k in range(len(dims)):
+        v = velocity[i, k]
+        x = wrap_one(position[i, k] + dt * _ab2_increment(v, previous_velocity[i, k], history, half_ratio),
+                     length)
+        position[i, k] = wrap_one(x + swim * direction[i, k], length)
+        previous_velocity[i, k] = v
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _normalise_3d(p: np.ndarray, i: int) -> None:
     norm = 0.0
-    for k in range(dim):
+    for k in range(3):
         norm += p[i, k] * p[i, k]
     inverse = 1.0 / math.sqrt(norm if norm > 0.0 else 1.0)
-    for k in range(dim):
+    for k in range(3):
         p[i, k] *= inverse
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _rotation(w: np.ndarray, i: int, h: float, dim: int) -> tuple[float, float, float]:
+def _rotation_3d(w: np.ndarray, i: int, h: float) -> tuple[float, float, float]:
     """Coefficients of the rotation of row i by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
 
-    2D (``w`` of width 1, the z component): ``(cos ωh, sin ωh, 0)``. 3D:
     Rodrigues, ``p cos a + (ω × p) sin(a)/|ω| + ω (ω·p)(1 − cos a)/|ω|²`` with
     ``a = |ω| h``, written with the half angle: ``sin(a)/|ω| = h sinc(a/2) cos(a/2)``,
     ``(1 − cos a)/|ω|² = ½ h² sinc(a/2)²``, ``cos a = 1 − 2 sin²(a/2)``
     (``sinc x = sin x / x``), so ω → 0 needs no division and one sin, one cos;
-    returns ``(cos a, sin(a)/|ω|, (1 − cos a)/|ω|²)``. The coefficients depend
-    on ω and h only, so the two half steps of :func:`advance_population`
-    compute them once.
+    returns ``(cos a, sin(a)/|ω|, (1 − cos a)/|ω|²)``.
     """
-    if dim == 2:
-        angle = w[i, 0] * h
-        return math.cos(angle), math.sin(angle), 0.0
     wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
     b = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz) * h  # half the rotation angle
     sb, cb = math.sin(b), math.cos(b)
@@ -134,27 +151,31 @@ def _rotation(w: np.ndarray, i: int, h: float, dim: int) -> tuple[float, float, 
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _rotate(p: np.ndarray, w: np.ndarray, i: int, ca: float, sa: float, ka: float, dim: int) -> None:
-    """In place: the rotation of :func:`_rotation` applied to row i, renormalised against round-off."""
-    if dim == 2:
-        x, y = p[i, 0], p[i, 1]
-        p[i, 0] = ca * x - sa * y
-        p[i, 1] = sa * x + ca * y
-    else:
-        wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
-        x, y, z = p[i, 0], p[i, 1], p[i, 2]
-        cos_term = ka * (wx * x + wy * y + wz * z)
-        p[i, 0] = ca * x + sa * (wy * z - wz * y) + cos_term * wx
-        p[i, 1] = ca * y + sa * (wz * x - wx * z) + cos_term * wy
-        p[i, 2] = ca * z + sa * (wx * y - wy * x) + cos_term * wz
-    _normalise(p, i, dim)
+def _rotate_3d(p: np.ndarray, w: np.ndarray, i: int, ca: float, sa: float, ka: float) -> None:
+    """In place: the rotation of :func:`_rotation_3d` applied to row i, renormalised against round-off."""
+    wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+    x, y, z = p[i, 0], p[i, 1], p[i, 2]
+    cos_term = ka * (wx * x + wy * y + wz * z)
+    p[i, 0] = ca * x + sa * (wy * z - wz * y) + cos_term * wx
+    p[i, 1] = ca * y + sa * (wz * x - wx * z) + cos_term * wy
+    p[i, 2] = ca * z + sa * (wx * y - wy * x) + cos_term * wz
+    _normalise_3d(p, i)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _align(p: np.ndarray, o: np.ndarray, i: int, q: float, dim: int) -> None:
-    """In place: exact flow of ``(1/2B)[ô − (ô·p̂)p̂]`` on row i, ``q = exp(−t/2B)`` (see :func:`align`)."""
+def _align_3d(p: np.ndarray, o: np.ndarray, i: int, q: float) -> None:
+    """In place: exact flow of ``(1/2B)[ô − (ô·p̂)p̂]`` on row i, ``q = exp(−t/2B)``.
+
+    With ``c = ô·p̂``, ``tan(θ/2) → q tan(θ/2)`` gives
+    ``p' = [((1 + c) − q²(1 − c)) ô + 2q (p̂ − c ô)] / ((1 + c) + q²(1 − c))``,
+    which needs no angle and no division by sin θ; renormalised. ``q = 0``
+    (B = 0, or an alignment so fast that q underflows) gives ``p' = ô``
+    exactly, the antiparallel case included; q = 1 (B = ∞) leaves p̂ bit for
+    bit; the exactly antiparallel p̂ = −ô with B > 0 is the (unstable) fixed
+    point of the equation and is kept.
+    """
     c = 0.0
-    for k in range(dim):
+    for k in range(3):
         c += o[i, k] * p[i, k]
     q2 = q * q
     denominator = (1.0 + c) + q2 * (1.0 - c)
@@ -164,23 +185,14 @@ def _align(p: np.ndarray, o: np.ndarray, i: int, q: float, dim: int) -> None:
     along = ((1.0 + c) - q2 * (1.0 - c)) * inverse
     across = 2.0 * q * inverse
     norm = 0.0
-    for k in range(dim):
+    for k in range(3):
         v = along * o[i, k] + across * (p[i, k] - c * o[i, k])
         norm += v * v
     scale = 1.0 / math.sqrt(norm if norm > 0.0 else 1.0)
-    for k in range(dim):
+    for k in range(3):
         v = (along * o[i, k] + across * (p[i, k] - c * o[i, k])) * scale
         v = v if finite else o[i, k]
         p[i, k] = p[i, k] if keep else v
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _strang_row(p: np.ndarray, o: np.ndarray, w: np.ndarray, i: int, q: float,
-                ca: float, sa: float, ka: float, dim: int) -> None:
-    """One Strang step ``A(t/2) R(t) A(t/2)`` of row i (module docstring), in place."""
-    _align(p, o, i, q, dim)
-    _rotate(p, w, i, ca, sa, ka, dim)
-    _align(p, o, i, q, dim)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -201,12 +213,12 @@ def _half_angle_2d(px: float, py: float, ox: float, oy: float) -> tuple[float, f
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _strang_matrix_2d(angle: float, q: float) -> tuple[float, float, float, float]:
-    """``M = D(q) R(angle) D(q)``: a Strang step ``A(t/2) R(t) A(t/2)`` in half-angle coordinates.
+    """``M = D(q) R(angle) D(q)``: a Strang step ``A(h/2) R(h) A(h/2)`` in half-angle coordinates.
 
     In 2D both exact flows of eq. (4) are linear maps of ``u`` (module
     docstring): the alignment ``tan(θ/2) → q tan(θ/2)`` is ``D(q) = diag(1, q)``
-    and the rotation of p̂ by ``ω t/2`` is the rotation of u by
-    ``angle = ω t/4``. ``q = exp(−t/4B)`` is that of each alignment half.
+    and the rotation of p̂ by ``ω h/2`` is the rotation of u by
+    ``angle = ω h/4``. ``q = exp(−h/4B)`` is that of each alignment half.
     """
     c, s = cos_sin(angle)
     return c, -q * s, q * s, (q * q) * c
@@ -253,6 +265,48 @@ def _direction_2d(u0: float, u1: float, ox: float, oy: float, q: float) -> tuple
     return c * ox - s * oy, c * oy + s * ox
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def orientation_start(direction: np.ndarray, control: np.ndarray, vorticity: np.ndarray, i: int,
+                      h: float, q: float, dims: tuple) -> tuple:
+    """The state of row i for Strang steps ``A(h/2) R(h) A(h/2)`` of length h (module docstring).
+
+    ``q = exp(−h/4B)`` is :func:`alignment_factor` of each alignment half.
+    Returns ``(u0, u1, ox, oy, c0, c1, c2, c3)``: in 2D the half-angle
+    coordinates u of p̂ relative to ô, ô itself (held in registers: reloading
+    it after the position step measured 4 % slower) and the step's matrix M;
+    in 3D zeros and the Rodrigues coefficients of the rotation over h
+    (:func:`_rotation_3d`). The coefficients depend on ω, h and q only, so the
+    steps of one flow step share them (:func:`orientation_step`).
+    """
+    if len(dims) == 2:
+        ox, oy = control[i, 0], control[i, 1]
+        u0, u1 = _half_angle_2d(direction[i, 0], direction[i, 1], ox, oy)
+        m00, m01, m10, m11 = _strang_matrix_2d(vorticity[i, 0] * (0.5 * (0.5 * h)), q)
+        return u0, u1, ox, oy, m00, m01, m10, m11
+    ca, sa, ka = _rotation_3d(vorticity, i, 0.5 * h)
+    return 0.0, 0.0, 0.0, 0.0, ca, sa, ka, 0.0
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def orientation_step(direction: np.ndarray, control: np.ndarray, vorticity: np.ndarray, i: int,
+                     state: tuple, q: float, dims: tuple) -> tuple:
+    """One Strang step of row i from ``state`` (:func:`orientation_start`): p̂ written to the row.
+
+    Returns the state after the step: in 2D the steps compose in the
+    half-angle coordinates (``u ← M u``; p̂ is read back from u, not u from
+    p̂), in 3D the row itself is the state (align, rotate, align).
+    """
+    u0, u1, ox, oy, c0, c1, c2, c3 = state
+    if len(dims) == 2:
+        u0, u1 = c0 * u0 + c1 * u1, c2 * u0 + c3 * u1
+        direction[i, 0], direction[i, 1] = _direction_2d(u0, u1, ox, oy, q)
+    else:
+        _align_3d(direction, control, i, q)
+        _rotate_3d(direction, vorticity, i, c0, c1, c2)
+        _align_3d(direction, control, i, q)
+    return u0, u1, ox, oy, c0, c1, c2, c3
+
+
 @numba.njit(cache=True, error_model="numpy")
 def alignment_factor(t: float, b: float) -> float:
     """q = exp(−t/2B): 0 for B = 0, exactly 1 for B = ∞, without dividing by zero."""
@@ -260,55 +314,11 @@ def alignment_factor(t: float, b: float) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _rotate_kernel(p: np.ndarray, w: np.ndarray, t: float) -> None:
-    dim = p.shape[1]
-    for i in range(p.shape[0]):
-        ca, sa, ka = _rotation(w, i, 0.5 * t, dim)
-        _rotate(p, w, i, ca, sa, ka, dim)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _align_kernel(p: np.ndarray, o: np.ndarray, t: float, b: np.ndarray) -> None:
-    dim = p.shape[1]
-    for i in range(p.shape[0]):
-        _align(p, o, i, alignment_factor(t, b[i]), dim)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _orientation_kernel(p: np.ndarray, o: np.ndarray, w: np.ndarray, dt: float, b: np.ndarray,
-                        dims: tuple) -> None:
-    dim = len(dims)
-    for i in range(p.shape[0]):
-        q = alignment_factor(0.5 * dt, b[i])
-        if dim == 2:
-            ox, oy = o[i, 0], o[i, 1]
-            u0, u1 = _half_angle_2d(p[i, 0], p[i, 1], ox, oy)
-            m00, m01, m10, m11 = _strang_matrix_2d(w[i, 0] * (0.25 * dt), q)
-            p[i, 0], p[i, 1] = _direction_2d(m00 * u0 + m01 * u1, m10 * u0 + m11 * u1, ox, oy, q)
-        else:
-            ca, sa, ka = _rotation(w, i, 0.5 * dt, dim)
-            _strang_row(p, o, w, i, q, ca, sa, ka, dim)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _positions_kernel(x: np.ndarray, v: np.ndarray, v_previous: np.ndarray, history: np.ndarray,
-                      dt: float, previous_dt: float, length: float) -> None:
-    ab2 = previous_dt > 0.0
-    half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
-    for i in range(x.shape[0]):
-        moving_history = ab2 and history[i]
-        for k in range(x.shape[1]):
-            increment = _ab2_increment(v[i, k], v_previous[i, k], moving_history, half_ratio)
-            x[i, k] = wrap_one(x[i, k] + dt * increment, length)
-
-
-@numba.njit(cache=True, error_model="numpy")
 def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
                     has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                     vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,
                     swim_speed: float, q: float, length: float, dims: tuple) -> None:
-    dim = len(dims)  # a compile-time constant: one loop per dimension (geometry.dimension_tag)
-    quarter = 0.5 * (0.5 * dt)  # each half step is a Strang step of dt/2: R over dt/2, A over dt/4
+    half = 0.5 * dt  # each half step is a Strang step of dt/2
     ab2 = previous_dt > 0.0
     half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
     swim = swim_speed * dt
@@ -316,139 +326,12 @@ def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_veloci
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
             frozen[i] = False
             continue
-        # p̂(t + dt/2) by one Strang step of dt/2, written to the direction row
-        if dim == 2:
-            ox, oy = control[i, 0], control[i, 1]
-            u0, u1 = _half_angle_2d(direction[i, 0], direction[i, 1], ox, oy)
-            m00, m01, m10, m11 = _strang_matrix_2d(vorticity[i, 0] * (0.5 * quarter), q)
-            u0, u1 = m00 * u0 + m01 * u1, m10 * u0 + m11 * u1
-            direction[i, 0], direction[i, 1] = _direction_2d(u0, u1, ox, oy, q)
-        else:
-            ca, sa, ka = _rotation(vorticity, i, quarter, dim)
-            _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)
-        # X(t + dt): AB2 (Euler without history) on u, midpoint rule on V_s p̂
-        history = ab2 and has_history[i]
-        for k in range(dim):
-            v = velocity[i, k]
-            x = wrap_one(position[i, k] + dt * _ab2_increment(v, previous_velocity[i, k], history, half_ratio),
-                         length)
-            position[i, k] = wrap_one(x + swim * direction[i, k], length)
-            previous_velocity[i, k] = v
+        state = orientation_start(direction, control, vorticity, i, half, q, dims)
+        state = orientation_step(direction, control, vorticity, i, state, q, dims)  # p̂(t + dt/2)
+        position_step(position, velocity, previous_velocity, direction, i, dt, swim,
+                      ab2 and has_history[i], half_ratio, length, dims)
         has_history[i] = True
-        # p̂(t + dt) by a second Strang step of dt/2 (same M / rotation coefficients)
-        if dim == 2:
-            direction[i, 0], direction[i, 1] = _direction_2d(m00 * u0 + m01 * u1, m10 * u0 + m11 * u1,
-                                                             ox, oy, q)
-        else:
-            _strang_row(direction, control, vorticity, i, q, ca, sa, ka, dim)
-
-
-# -- public functions ---------------------------------------------------------------------------
-def _orientation_inputs(direction, vorticity=None, control_direction=None, reorientation_time=None):
-    p = np.array(direction, dtype=np.float64, order="C", copy=True)
-    if p.ndim != 2 or p.shape[1] not in (2, 3):
-        raise ValueError(f"directions must have shape (count, 2|3), got {p.shape}")
-    out = [p]
-    if vorticity is not None:
-        w = np.ascontiguousarray(vorticity, dtype=np.float64)
-        if w.shape != (p.shape[0], 1 if p.shape[1] == 2 else 3):
-            raise ValueError(f"vorticity must have shape {(p.shape[0], 1 if p.shape[1] == 2 else 3)} "
-                             f"for {p.shape[1]}D directions, got {w.shape}")
-        out.append(w)
-    if control_direction is not None:
-        o = np.ascontiguousarray(control_direction, dtype=np.float64)
-        if o.shape != p.shape:
-            raise ValueError(f"control directions must have shape {p.shape}, got {o.shape}")
-        out.append(o)
-    if reorientation_time is not None:
-        b = np.ascontiguousarray(np.broadcast_to(np.asarray(reorientation_time, dtype=np.float64),
-                                                 (p.shape[0],)))
-        if np.isnan(b).any() or (b < 0).any():
-            raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
-        out.append(b)
-    return out
-
-
-def advance_positions(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
-                      has_history: np.ndarray, dt: float, previous_dt: float,
-                      length: float) -> np.ndarray:
-    """One step of eq. (3): variable-step AB2 where ``has_history``, Euler elsewhere; wrapped.
-
-    ``velocity`` is ``u(X_n) + V_s p̂_n``; ``previous_velocity`` the same at
-    the previous step (ignored where ``has_history`` is false, and entirely
-    when ``previous_dt <= 0``). Returns new positions (inputs unchanged).
-    """
-    x = np.array(position, dtype=np.float64, order="C", copy=True)
-    v = np.ascontiguousarray(velocity, dtype=np.float64)
-    v_previous = np.ascontiguousarray(np.broadcast_to(np.asarray(previous_velocity, dtype=np.float64), v.shape))
-    history = np.ascontiguousarray(np.broadcast_to(np.asarray(has_history, dtype=np.bool_), (x.shape[0],)))
-    if x.ndim != 2 or v.shape != x.shape:
-        raise ValueError(f"positions and velocities must have the same shape (count, dim), "
-                         f"got {x.shape} and {v.shape}")
-    _positions_kernel(x, v, v_previous, history, float(dt), float(previous_dt), float(length))
-    return x
-
-
-def rotate(direction: np.ndarray, vorticity: np.ndarray, t: float) -> np.ndarray:
-    """Exact flow of ``dp̂/dt = ½ ω × p̂`` over time ``t``: rotation by ``|ω| t/2`` about ω.
-
-    2D: ``vorticity`` is ``(count, 1)`` (the z component) and p̂ turns
-    counter-clockwise by ``ω t/2`` in the plane. 3D: Rodrigues' formula
-    ``p' = p cos a + (k × p) sin a + k (k·p)(1 − cos a)`` with ``k = ω/|ω|``,
-    ``a = |ω| t/2``, evaluated without dividing by |ω|.
-    """
-    p, w = _orientation_inputs(direction, vorticity)
-    _rotate_kernel(p, w, float(t))
-    return p
-
-
-def align(direction: np.ndarray, control_direction: np.ndarray, t: float,
-          reorientation_time: np.ndarray | float) -> np.ndarray:
-    """Exact flow of ``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]`` over time ``t`` for a fixed unit ô.
-
-    With ``c = ô·p̂`` and ``q = exp(−t/2B)``, ``tan(θ/2) → q tan(θ/2)`` gives
-    ``p' = [((1 + c) − q²(1 − c)) ô + 2q (p̂ − c ô)] / ((1 + c) + q²(1 − c))``,
-    which needs no angle and no division by sin θ. ``q = 0`` (B = 0, or an
-    alignment so fast that q underflows) gives ``p' = ô`` exactly, the
-    antiparallel case included; B = ∞ (q = 1) leaves p̂ bit for bit; the
-    exactly antiparallel p̂ = −ô with B > 0 is the (unstable) fixed point of
-    the equation and is kept.
-    """
-    p, o, b = _orientation_inputs(direction, control_direction=control_direction,
-                                  reorientation_time=reorientation_time)
-    _align_kernel(p, o, float(t), b)
-    return p
-
-
-def instant_alignment(direction: np.ndarray, control_direction: np.ndarray,
-                      reorientation_time: np.ndarray | float) -> np.ndarray:
-    """p̂ after a change of ô at an instant: ``ô`` where B = 0, p̂ unchanged elsewhere.
-
-    B = 0 means p̂ = ô at once, so a swimmer that has just been given a new ô
-    already swims along it during the step that follows (otherwise its first
-    position step would use the stale p̂). Call it after choosing ô and before
-    forming the velocity ``u + V_s p̂`` of :func:`advance_positions`.
-    """
-    p = np.asarray(direction, dtype=np.float64)
-    b = np.broadcast_to(np.asarray(reorientation_time, dtype=np.float64), (p.shape[0],))
-    return np.where((b == 0.0)[:, None], np.asarray(control_direction, dtype=np.float64), p)
-
-
-def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
-                        vorticity: np.ndarray, dt: float,
-                        reorientation_time: np.ndarray | float) -> np.ndarray:
-    """One step of eq. (4) by the Strang splitting ``A(dt/2) R(dt) A(dt/2)`` (module docstring).
-
-    ``direction``, ``control_direction``: ``(count, dim)`` unit vectors;
-    ``vorticity``: ``(count, 1)`` in 2D, ``(count, 3)`` in 3D;
-    ``reorientation_time``: B, scalar or ``(count,)``, ``0 <= B <= inf``.
-    Returns new unit vectors (the inputs are not modified); B = 0 gives ``ô``
-    exactly. One numba loop over swimmers with per-swimmer arithmetic only,
-    so the result of a swimmer does not depend on the batch.
-    """
-    p, w, o, b = _orientation_inputs(direction, vorticity, control_direction, reorientation_time)
-    _orientation_kernel(p, o, w, float(dt), b, dimension_tag(p.shape[1]))
-    return p
+        orientation_step(direction, control, vorticity, i, state, q, dims)  # p̂(t + dt)
 
 
 def advance_population(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
@@ -456,20 +339,16 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_vel
                        vorticity: np.ndarray, control_direction: np.ndarray, dt: float,
                        previous_dt: float, swim_speed: float, reorientation_time: float,
                        length: float) -> None:
-    """One step of eqs. (3)–(4) for a population, in place (the scheme of the shard).
+    """One step of eqs. (3)–(4) for a population, in place: the scheme of the module docstring.
 
     ``velocity``, ``vorticity``: the flow sampled at the positions (u only,
-    without the swimming term); ``control_direction``: ô. Per swimmer, in one
-    pass: ``p̂(t + dt/2)`` by one Strang step of ``dt/2`` (:func:`advance_orientation`),
-    the position by AB2 on the sampled fluid velocity (Euler without history,
-    :func:`advance_positions`) plus the midpoint swimming term
-    ``V_s dt p̂(t + dt/2)``, wrapped, then ``p̂(t + dt)`` by a second Strang
-    step of ``dt/2``. B = 0 gives ``p̂ = ô`` at once, so such a swimmer swims
-    exactly along ô. The fluid velocity becomes the history of the next step.
-    Frozen swimmers (released at this iteration) do not move; every
-    ``frozen`` flag is cleared. ``position``, ``direction``,
-    ``previous_velocity``, ``has_history``, ``frozen`` are updated in place
-    and must be C-contiguous float64 (bool for the flags).
+    without the swimming term); ``control_direction``: ô;
+    ``reorientation_time``: B, ``0 <= B <= inf``. Frozen swimmers (released
+    at this iteration) do not move; every ``frozen`` flag is cleared.
+    ``position``, ``direction``, ``previous_velocity``, ``has_history``,
+    ``frozen`` are updated in place and must be C-contiguous float64 (bool for
+    the flags). One numba loop with per-swimmer arithmetic only, so the result
+    of a swimmer does not depend on the batch.
     """
     if not (reorientation_time >= 0):
         raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")

@@ -1,17 +1,18 @@
 """Time schemes written once for any equation with a diagonal stiff part.
 
-An *equation* is any object exposing
+An *equation* (:class:`Equation`; :class:`~.flow2d.Vorticity2D` and
+:class:`~.flow3d.Velocity3D` implement it) writes ``du/dt = L u + N(u, t)``
+with ``L`` diagonal. A scheme uses three of its members:
 
 - ``linear``: real array over the spectral grid, the diagonal linear
   operator ``L`` (e.g. ``-(ν k² + α)``), broadcast over the components;
 - ``state_shape``: shape of the spectral state (``L.shape`` or
   ``(components,) + L.shape``);
-- ``nonlinear(state_hat, t, out) -> out``: the explicit terms ``N(u, t)``
-  (dealiased advection, projection, forcing) written into ``out``;
+- ``explicit_terms(state_hat, t, out) -> out``: the explicit terms ``N(u, t)``
+  (dealiased advection, projection, forcing) written into ``out``.
 
-so that ``du/dt = L u + N(u, t)``. The two schemes below treat ``L``
-exactly, and are tested against every equation of the package
-(``tests/test_time_stepping.py``):
+The two schemes below treat ``L`` exactly, and are tested against every
+equation of the package (``tests/test_time_stepping.py``):
 
 - :class:`IntegratingFactorRK3`, the paper's 2D scheme: the three-stage,
   third-order strong-stability-preserving Runge–Kutta method of Shu & Osher
@@ -28,29 +29,95 @@ exactly, and are tested against every equation of the package
 
 Both update the state in place on preallocated buffers; the combination of
 each stage is one fused numba loop (no temporaries). A caller that already
-holds ``N(u_n, t_n)`` (the flow computes it together with the fields it hands
-to swimmers) passes it as ``tendency0``, ideally computed in the scheme's
+holds ``N(u_n, t_n)`` (the flow gets it from
+``Equation.explicit_terms_and_fields``, together with the fields it hands to
+swimmers) passes it as ``tendency0``, ideally computed in the scheme's
 ``first_tendency`` buffer.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Any, Protocol
+from typing import Any, ClassVar, Mapping, Protocol, runtime_checkable
 
 import numba
 import numpy as np
 
+from .forcing import Forcing
+from .grid import SpectralGrid
+from .params import Parameter
+
 __all__ = ["Equation", "IntegratingFactorRK3", "ExponentialAB2", "phi_functions", "SCHEMES"]
 
 
+@runtime_checkable
 class Equation(Protocol):
-    """What a scheme needs from an equation (see the module docstring)."""
+    """Everything a scheme or the :class:`~.flow.Flow` asks of an equation; nothing else is used.
 
+    Declaration (class level, read before the equation is built):
+    ``PARAMETERS`` are the equation's own keys (its forcing), ``DEFAULTS`` its
+    defaults of shared flow keys, ``DEFAULT_SCHEME`` the scheme of
+    ``scheme: auto``, ``ANALYTIC_FLOWS`` the closed-form initial conditions
+    of :meth:`analytic_velocity`; :meth:`check_parameters` cross-checks
+    resolved values and :meth:`from_parameters` builds the equation and its
+    forcing from them.
+
+    Time stepping: ``linear``, ``state_shape``, :meth:`explicit_terms`.
+
+    Sampling: :meth:`explicit_terms_and_fields` computes, in one call, the
+    explicit terms at the start of a step and the physical sampling fields
+    ``[u_x, u_y(, u_z), vorticity…]`` they are made from (no hidden call
+    order); :meth:`vorticity_from_fields` picks the vorticity out of them.
+
+    Conversions and diagnostics: :meth:`velocity_hat`, :meth:`vorticity_hat`,
+    :meth:`state_from_velocity_hat`, :meth:`injection_rate`, and ``forcing``
+    (``None`` when unforced), which the flow starts, advances and saves.
+    """
+
+    PARAMETERS: ClassVar[tuple[Parameter, ...]]
+    DEFAULTS: ClassVar[Mapping[str, Any]]
+    DEFAULT_SCHEME: ClassVar[str]
+    ANALYTIC_FLOWS: ClassVar[tuple[str, ...]]
+
+    grid: SpectralGrid
     linear: np.ndarray
     state_shape: tuple[int, ...]
+    forcing: Forcing | None
 
-    def nonlinear(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray: ...
+    @classmethod
+    def check_parameters(cls, values: Mapping[str, Any]) -> None:
+        """Raise :class:`~.params.ParameterError` if resolved ``values`` contradict each other."""
+
+    @classmethod
+    def from_parameters(cls, grid: SpectralGrid, values: Mapping[str, Any]) -> "Equation":
+        """The equation and its forcing from resolved flow parameters on ``grid``."""
+
+    def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+        """``out ← N(state_hat, t)``; returns ``out``."""
+
+    def explicit_terms_and_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out ← N(state_hat)``; returns the physical sampling fields at ``state_hat``.
+
+        The fields are a view of an internal buffer, valid until the next evaluation.
+        """
+
+    def vorticity_from_fields(self, fields: np.ndarray) -> np.ndarray:
+        """The vorticity rows of sampling fields: ``(n, n)`` in 2D, ``(3, n, n, n)`` in 3D (a view)."""
+
+    def velocity_hat(self, state_hat: np.ndarray) -> np.ndarray:
+        """Spectral velocity ``(dim, *spectral_shape)`` of ``state_hat``."""
+
+    def vorticity_hat(self, state_hat: np.ndarray) -> np.ndarray:
+        """Spectral vorticity ``(components, *spectral_shape)`` of ``state_hat``."""
+
+    def state_from_velocity_hat(self, velocity_hat: np.ndarray) -> np.ndarray:
+        """The (projected, dealiased, zero-mean) state of spectral velocity ``velocity_hat``."""
+
+    def analytic_velocity(self, name: str) -> np.ndarray:
+        """Physical velocity ``(dim, n, …, n)`` of the closed-form flow ``name`` (one of ``ANALYTIC_FLOWS``)."""
+
+    def injection_rate(self, state_hat: np.ndarray) -> float:
+        """Energy injection rate ``⟨u·f⟩`` of the forcing at ``state_hat`` (0 unforced)."""
 
 
 # ---------------------------------------------------------------- fused kernels
@@ -181,11 +248,11 @@ class IntegratingFactorRK3:
         e_full, e_half, e_back = self._factors.get_or(float(dt), self._build)
         m = self._size
         u0, u1, nl = _flat(state, m), _flat(self._stage, m), _flat(self._tendency, m)
-        n0 = self.equation.nonlinear(state, t, self._tendency) if tendency0 is None else tendency0
+        n0 = self.equation.explicit_terms(state, t, self._tendency) if tendency0 is None else tendency0
         _scaled_euler(u1, e_full, u0, dt, _flat(n0, m))
-        self.equation.nonlinear(self._stage, t + dt, self._tendency)
+        self.equation.explicit_terms(self._stage, t + dt, self._tendency)
         _combine(u1, 0.75, e_half, u0, 0.25, e_back, u1, dt, nl)
-        self.equation.nonlinear(self._stage, t + 0.5 * dt, self._tendency)
+        self.equation.explicit_terms(self._stage, t + 0.5 * dt, self._tendency)
         _combine(u0, 1.0 / 3.0, e_full, u0, 2.0 / 3.0, e_half, u1, dt, nl)
 
     def reset(self) -> None:
@@ -237,7 +304,7 @@ class ExponentialAB2:
         e, hphi1, hphi2 = self._factors.get_or(float(dt), self._build)
         m = self._size
         if tendency0 is None:
-            n0 = self.equation.nonlinear(state, t, self._current)
+            n0 = self.equation.explicit_terms(state, t, self._current)
         else:
             n0 = tendency0
         if self._previous_dt is None:

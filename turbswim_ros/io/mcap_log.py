@@ -49,7 +49,8 @@ from mcap import __version__ as _mcap_version
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__ as _package_version
-from ..core.params import Parameter, resolve
+from ..core.params import resolve
+from ..core.run_file import MCAP_LOGGER_PARAMETERS   # declared with the graph section
 from .msg_schema import schema_text, type_hash, type_name_from_short
 
 _log = logging.getLogger(__name__)
@@ -62,17 +63,6 @@ LIBRARY = f"turbswim_ros/{_package_version} (mcap-python/{_mcap_version})"
 LIBRARY_PREFIX = "turbswim_ros/"
 ROSBAG2_METADATA_VERSION = 9
 
-MCAP_LOGGER_PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("mcap_compression", "zstd", "chunk compression (both codecs come with mcap 1.6.0: "
-              "lz4 and zstandard are its required dependencies)", kind="str",
-              choices=("zstd", "lz4", "none")),
-    Parameter("mcap_chunk_size", 1 << 20, "uncompressed size at which a chunk is closed and "
-              "written; a killed writer loses at most this much", unit="byte", kind="int",
-              low=1024, high=1 << 28),
-    Parameter("mcap_flush_interval", 2.0, "wall time after which the open chunk is closed and "
-              "written even if it is not full (0: only by size)", unit="s", low=0.0,
-              allow_inf=True),
-)
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}

@@ -187,6 +187,23 @@ def flow_diagnostics_record(diag: Mapping[str, float], k: np.ndarray, E: np.ndar
     return out
 
 
+def reference_record(flow: Any, reference: Mapping[str, float], tau_omega: float) -> dict[str, Any]:
+    """``FlowDiagnostics`` of the reference statistics that set V_s, B and ω₀ (step 0, at the run's
+    start time ``flow.time``, with the flow's next CFL step and its E(k) there)."""
+    k, E = flow.spectrum()
+    diag = {**reference, "time": flow.time, "dt": flow.cfl_dt(), "tau_omega": tau_omega}
+    return flow_diagnostics_record(diag, k, E, 0)
+
+
+def shard_status_record(step: int, time: float, shard_id: int, num_shards: int, num_swimmers: int,
+                        state_changes: int, arrivals: int, dropped: int) -> dict[str, Any]:
+    """``ShardStatus``: cumulative counters of one shard up to iteration ``step``."""
+    return {"header": header(time), "step": int(step), "shard_id": int(shard_id),
+            "num_shards": int(num_shards), "num_swimmers": int(num_swimmers),
+            "state_changes": int(state_changes), "arrivals": int(arrivals),
+            "dropped_messages": int(dropped)}
+
+
 SLICE_FULL = "full"
 """2D: the whole ω_z field."""
 SLICE_Z0_OMEGA_Z = "z=0 omega_z"

@@ -53,3 +53,25 @@ def write_table(path: Path, rows: Iterable[Mapping[str, Any]],
 def write_json(path: Path, data: Mapping[str, Any]) -> Path:
     path.write_text(json.dumps(plain(data), indent=2) + "\n", encoding="utf-8")
     return path
+
+
+def write_run_outputs(folder: Path, arrivals: Any, learner: Any,
+                      flow_diagnostics: Iterable[Mapping[str, Any]]) -> None:
+    """The plain-array outputs beside a run's log: ``arrivals.csv`` (an
+    :class:`~turbswim_ros.core.statistics.ArrivalLog`), ``q_history.npz`` (final Q and
+    the learner's update history) and ``flow_diagnostics.csv``."""
+    import numpy as np
+
+    arrivals.save(folder / "arrivals.csv")
+    np.savez_compressed(folder / "q_history.npz", q=learner.q, **learner.history.to_arrays())
+    write_table(folder / "flow_diagnostics.csv", flow_diagnostics)
+
+
+def write_engine_run(folder: Path, engine: Any) -> None:
+    """``params.yaml`` and the plain-array outputs of an in-process engine run (beside its log)."""
+    from .engine_log import REFERENCE_NODE, resolved_parameters
+
+    resolved = {section: values for section, values in resolved_parameters(engine).items()
+                if section != REFERENCE_NODE}
+    write_params(folder, resolved)
+    write_run_outputs(folder, engine.arrivals, engine.learner, engine.flow_diagnostics)

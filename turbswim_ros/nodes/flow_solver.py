@@ -32,11 +32,14 @@ from std_msgs.msg import String
 from .. import topics
 from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
+from ..core.iteration import FlowSide, RunClock, reference_scales
 from ..core.params import ParameterError
-from ..io.records import (clock_record, flow_diagnostics_record, parameters_record,
+from ..core.shard import shard_bounds
+from ..io.log_policy import LoggingPolicy
+from ..io.records import (clock_record, flow_diagnostics_record, parameters_record, reference_record,
                           vorticity_snapshot_record)
 from .graph_io import (Rejected, check_step, fill, flow_samples_record, latched_qos, lockstep_qos,
-                       positions_from_request, shard_bounds)
+                       positions_from_request)
 from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections, qualified
 from .runner import GraphNode, StopFlag, node_main
 
@@ -58,16 +61,13 @@ class FlowSolver(GraphNode):
         run, graph = self.sections["run"], self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
         self.max_steps = graph["max_steps"]
-        self.diagnostics_interval = run["diagnostics_interval"]
-        self.snapshot_interval = graph["snapshot_interval"]
+        self.policy = LoggingPolicy.from_sections(run, graph)
 
         self.flow = self._build_flow(run, given["flow"])
-        stats = self.flow.reference_statistics or self.flow.diagnostics()
-        self.u_rms, self.omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])
-        self.tau_omega = 1.0 / self.omega_rms
+        self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
         self.start_time = self.flow.time
         self.end_time = self.start_time + run["duration"] * self.tau_omega
-        self.decimation = graph["snapshot_decimation"] or max(1, self.flow.n // 128)
+        self.decimation = self.policy.decimation(self.flow.n)
         self.dim = self.flow.dim
         bounds = shard_bounds(self.sections["swimmers"]["num_swimmers"], self.num_shards)
         self.counts = np.diff(bounds)
@@ -88,7 +88,7 @@ class FlowSolver(GraphNode):
         self.step = 0
         self.requests: dict[int, np.ndarray] = {}
         self._publish_parameters()
-        self._publish_reference(stats)
+        self._publish_reference()
 
     # -- start-up ----------------------------------------------------------
     def _build_flow(self, run: dict[str, Any], given_flow: dict[str, Any]) -> Flow:
@@ -110,11 +110,9 @@ class FlowSolver(GraphNode):
         values = {**self.sections, "num_shards": self.num_shards}
         self.parameters_publisher.publish(fill(String(), parameters_record(self.get_name(), values)))
 
-    def _publish_reference(self, stats: dict[str, float]) -> None:
-        k, E = self.flow.spectrum()
-        diag = {**stats, "time": self.flow.time, "dt": self.flow.cfl_dt(), "tau_omega": self.tau_omega}
-        msg = fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, 0))
-        self.reference_publisher.publish(msg)
+    def _publish_reference(self) -> None:
+        record = reference_record(self.flow, self.flow.reference_statistics, self.tau_omega)
+        self.reference_publisher.publish(fill(self._msg["diagnostics"](), record))
         self.get_logger().info(
             f"flow {self.dim}D n={self.flow.n}: u_rms={self.u_rms:.6g} omega_rms={self.omega_rms:.6g} "
             f"tau_omega={self.tau_omega:.6g}; run to t={self.end_time:.6g}"
@@ -137,7 +135,7 @@ class FlowSolver(GraphNode):
 
     # -- the lockstep --------------------------------------------------------
     def run(self) -> None:
-        flow = self.flow
+        flow, policy = self.flow, self.policy
         missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
         self.spin_until(lambda: len(self.requests) == self.num_shards,
                         lambda: f"SampleRequest(step 0) from every shard (missing {missing()})")
@@ -146,41 +144,37 @@ class FlowSolver(GraphNode):
                           + [(self.clock_publisher, "the learner"),
                              (self.diagnostics_publisher, "the learner"),
                              (self.snapshot_publisher, "the learner")])
-        dt = flow.cfl_dt()
+        side = FlowSide(flow, RunClock(self.end_time, self.max_steps))
         while True:
-            n = self.step
+            n = side.step
             if n == 1:
                 self.reset_timings()             # the closing line covers iterations 1 ... end
             self.spin_until(lambda: len(self.requests) == self.num_shards,
                             lambda: f"SampleRequest(step {n}) from every shard (missing {missing()})")
-            time = flow.time
-            final = time + dt >= self.end_time or (self.max_steps > 0 and n + 1 == self.max_steps)
+            start = side.begin()
             for shard in range(self.num_shards):
                 with self.timed("sample"):
-                    samples = flow.sample(self.requests[shard])
+                    samples = side.sample(self.requests[shard])
                 with self.timed("publish"):
-                    record = flow_samples_record(n, time, dt, shard, samples, self.u_rms, self.omega_rms,
-                                                 final)
+                    record = flow_samples_record(n, start.time, start.dt, shard, samples, self.u_rms,
+                                                 self.omega_rms, start.final)
                     self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
             with self.timed("diagnostics"):
-                self.clock_publisher.publish(fill(Clock(), clock_record(time)))
-                if n % self.diagnostics_interval == 0:
+                self.clock_publisher.publish(fill(Clock(), clock_record(start.time)))
+                if policy.diagnostics(n):
                     k, E = flow.spectrum()
-                    diag = {**flow.diagnostics(), "time": time, "dt": dt}
+                    diag = {**flow.diagnostics(), "time": start.time, "dt": start.dt}
                     self.diagnostics_publisher.publish(
                         fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, n)))
-                if self.snapshot_interval and n % self.snapshot_interval == 0:
+                if policy.snapshot(n):
                     self.snapshot_publisher.publish(
                         fill(self._msg["snapshot"](), vorticity_snapshot_record(flow, n, self.decimation)))
             self.requests.clear()
             self.step = n + 1
             with self.timed("dns"):
-                flow.step(dt)                # overlaps with the shards' sensing and integration
-                if not final:
-                    dt = flow.cfl_dt()
-            if final:
+                side.advance()               # overlaps with the shards' sensing and integration
+            if start.final:
                 break
-        self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
                                f"{self.dropped} message(s) dropped; {self.timings()}")
         self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,

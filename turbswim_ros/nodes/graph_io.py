@@ -25,7 +25,6 @@ the pure helpers here can be tested without ROS.
 from __future__ import annotations
 
 import math
-import struct
 from typing import Any, Mapping
 
 import numpy as np
@@ -33,7 +32,7 @@ import numpy as np
 from ..core.qlearning import StateChanges
 from ..core.shard import Arrivals
 from ..core.statistics import MASTER, NAIVE
-from ..io.records import NO_STATE, header, state_changes_record
+from ..io.records import NO_STATE, header
 from . import array_field, ndarray_from_field
 
 LOCKSTEP_DEPTH = 1000
@@ -95,23 +94,6 @@ def set_stamp(msg: Any, time: float) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = stamp["sec"], stamp["nanosec"]
 
 
-def cdr_stamp_ns(data: bytes | memoryview) -> int | None:
-    """The first ``builtin_interfaces/Time`` of a serialized message (its header stamp), in ns.
-
-    Every message of the graph except ``std_msgs/String`` starts with a stamp
-    (``std_msgs/Header`` or ``rosgraph_msgs/Clock``): CDR encapsulation (4
-    bytes, byte 1 = 1 for little endian), then ``int32 sec``, ``uint32 nanosec``.
-    Returns ``None`` when the bytes are too short or the stamp is negative.
-    """
-    if len(data) < 12:
-        return None
-    order = "<" if data[1] == 1 else ">"
-    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nanosec
-
-
 # ---------------------------------------------------------------------------- records
 # The per-step traffic of the graph, which the engine's log does not hold (it has no
 # messages between flow and shards); same conventions as turbswim_ros.io.records.
@@ -141,16 +123,6 @@ def flow_samples_record(step: int, time: float, dt: float, shard_id: int, sample
             "u_rms": float(u_rms), "omega_rms": float(omega_rms), "final": bool(final)}
 
 
-def state_changes_message_record(changes: StateChanges, time: float, shard_id: int,
-                                 num_arrivals: int, final: bool) -> dict[str, Any]:
-    """``StateChanges`` (:func:`turbswim_ros.io.records.state_changes_record`) plus the graph's
-    step-complete fields ``num_arrivals`` and ``final``."""
-    record = state_changes_record(changes, time, shard_id=shard_id)
-    record["num_arrivals"] = int(num_arrivals)
-    record["final"] = bool(final)
-    return record
-
-
 def control_observation_record(observation: Any, shard_id: int) -> dict[str, Any]:
     """``ControlObservation`` from a :class:`~turbswim_ros.core.shard.Observation`."""
     flat = lambda a: np.ascontiguousarray(a, dtype=np.float64).reshape(-1)   # noqa: E731
@@ -163,15 +135,6 @@ def control_observation_record(observation: Any, shard_id: int) -> dict[str, Any
             "target_direction": flat(observation.target_direction),
             "velocity": flat(observation.velocity), "vorticity": flat(observation.vorticity),
             "state": np.where(state < 0, NO_STATE, state).astype(np.uint16)}
-
-
-def shard_status_record(step: int, time: float, shard_id: int, num_shards: int, num_swimmers: int,
-                        state_changes: int, arrivals: int, dropped: int) -> dict[str, Any]:
-    """``ShardStatus``: cumulative counters of one shard."""
-    return {"header": header(time), "step": int(step), "shard_id": int(shard_id),
-            "num_shards": int(num_shards), "num_swimmers": int(num_swimmers),
-            "state_changes": int(state_changes), "arrivals": int(arrivals),
-            "dropped_messages": int(dropped)}
 
 
 # ---------------------------------------------------------------------------- checks
@@ -190,11 +153,6 @@ def check_step(step: int, expected: int) -> None:
     if step != expected:
         raise Rejected(f"{'stale' if step < expected else 'future'} step {step}; the node is at "
                        f"step {expected}")
-
-
-def shard_bounds(num_swimmers: int, num_shards: int) -> np.ndarray:
-    """First global id of each shard and the end: the split :class:`SwimmerShard` uses."""
-    return np.linspace(0, num_swimmers, num_shards + 1).round().astype(np.int64)
 
 
 def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.ndarray,
@@ -331,21 +289,22 @@ def arrivals_from_message(msg: Any, *, num_shards: int, bounds: np.ndarray) -> A
     return Arrivals(ids.copy(), population.copy(), release.copy(), arrival.copy())
 
 
-def concatenate_arrivals(batches: list[Arrivals]) -> Arrivals:
-    """One iteration's arrivals of all shards ordered by (population, swimmer id), as the engine orders them."""
-    if not batches:
-        return Arrivals(np.zeros(0, np.uint64), np.zeros(0, np.uint8), np.zeros(0), np.zeros(0))
-    merged = [np.concatenate([getattr(b, f) for b in batches])
-              for f in ("swimmer_id", "population", "release_time", "arrival_time")]
-    order = np.lexsort((merged[0], merged[1]))
-    return Arrivals(*(a[order] for a in merged))
+_DIAGNOSTIC_NAMES = ("time", "dt", "energy", "enstrophy", "u_rms", "omega_rms", "tau_omega",
+                     "taylor_microscale", "reynolds_lambda", "kmax_eta", "injection_rate")
+
+
+def diagnostics_from_message(msg: Any) -> tuple[int, dict[str, float]]:
+    """(step, scalars) of a FlowDiagnostics message, checked finite."""
+    values = {name: float(getattr(msg, name)) for name in _DIAGNOSTIC_NAMES}
+    if not all(math.isfinite(v) for v in values.values()):
+        raise Rejected("flow diagnostics hold non-finite values")
+    return int(msg.step), values
 
 
 __all__ = [
     "LATCHED_DEPTH", "LOCKSTEP_DEPTH", "NO_STATE", "Q_DEPTH", "Rejected", "arrivals_from_message",
-    "cdr_stamp_ns", "check_step", "concatenate_arrivals", "control_from_message", "control_observation_record",
+    "check_step", "control_from_message", "control_observation_record", "diagnostics_from_message",
     "field_names", "fill", "flow_samples_record", "latched_qos", "lockstep_qos",
     "positions_from_request", "q_from_message", "q_qos", "sample_request_record",
-    "samples_from_message", "set_stamp", "shard_bounds", "shard_status_record",
-    "state_changes_from_message", "state_changes_message_record",
+    "samples_from_message", "set_stamp", "state_changes_from_message",
 ]

@@ -66,6 +66,7 @@ from ..core.params import Parameter, ParameterError, describe, resolve
 from ..io.mcap_read import McapError, RecoveryReport, read_messages, summary
 from ..io.records import nanoseconds_from_time
 from .graph_io import LOCKSTEP_DEPTH, Q_DEPTH, latched_qos, lockstep_qos
+from .ros_params import NODE_PARAMETERS, ROS_OWN_PARAMETERS
 from .runner import GraphNode, Interrupted, StopFlag, guard_exit, run_node
 
 NODE_NAME = "replay"
@@ -98,8 +99,7 @@ PARAMETERS: tuple[Parameter, ...] = (
               f"{ACK_EVERY} messages of a topic, and at the end)", unit="s", low=0.0, high=3600.0),
 )
 _LIST_PARAMETERS = ("include", "exclude")
-_FOREIGN_NAMES = frozenset({"use_sim_time", "start_type_description_service",
-                            "num_shards", "shard_id", "output_dir", "resume", "resume_time"})
+_FOREIGN_NAMES = frozenset(ROS_OWN_PARAMETERS) | {p.name for p in NODE_PARAMETERS}
 """Node-level names a shared parameter file (``/**:``) or rclpy itself gives every node; ignored."""
 
 

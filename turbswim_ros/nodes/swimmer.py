@@ -36,16 +36,18 @@ from ..core.engine import split_seeds
 from ..core.params import Parameter, ParameterError
 from ..core.shard import SwimmerShard
 from ..core.states import state_space as make_state_space
-from ..io.records import arrivals_record, parameters_record, swimmer_states_record
+from ..core.grid import BOX_LENGTH
+from ..core.iteration import IterationStart, ShardReport
+from ..io.log_policy import LoggingPolicy
+from ..io.records import (arrivals_record, parameters_record, shard_status_record, state_changes_record,
+                          swimmer_states_record)
 from .graph_io import (Rejected, control_from_message, control_observation_record, fill, latched_qos,
-                       lockstep_qos, q_from_message, q_qos, sample_request_record,
-                       samples_from_message, shard_status_record, state_changes_message_record)
-from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
+                       lockstep_qos, q_from_message, q_qos, sample_request_record, samples_from_message)
+from .ros_params import NUM_SHARDS, SHARD_ID, declare_node_parameter, declare_sections
 from .runner import GraphNode, StopFlag, node_main
 
 NODE_NAME = "swimmer"
 SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
-SHARD_ID = Parameter("shard_id", 0, "index of this shard, in [0, num_shards - 1]", kind="int", low=0)
 
 
 class Swimmer(GraphNode):
@@ -68,11 +70,10 @@ class Swimmer(GraphNode):
         graph = self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
         self.control_timeout_s = graph["control_timeout_s"]
-        self.states_interval = graph["swimmer_states_interval"]
-        self.status_interval = graph["status_interval"]
+        self.policy = LoggingPolicy.from_sections(self.sections["run"], graph)
         self.controller = self.sections["swimmers"]["controller"]
         flow = self.sections["flow"]
-        self.dim, self.length = flow["dimension"], flow["length"]
+        self.dim, self.length = flow["dimension"], BOX_LENGTH
         self.num_fields = self.dim + (1 if self.dim == 2 else 3)
         self.state_space = make_state_space(self.dim, **self.sections["states"])
         self.seed = split_seeds(self.sections["run"]["seed"])["swimmers"]
@@ -177,7 +178,7 @@ class Swimmer(GraphNode):
         endpoints = [(self.request_publisher, "the flow solver"), (self.changes_publisher, "the learner"),
                      (self.arrivals_publisher, "the learner"), (self.status_publisher, "the learner"),
                      (self.samples_subscription, "the flow solver")]
-        if self.states_interval:
+        if self.policy.swimmer_states_interval:
             endpoints.append((self.states_publisher, "the learner"))
         if self.external:
             endpoints += [(self.observation_publisher, "an external controller"),
@@ -197,7 +198,7 @@ class Swimmer(GraphNode):
             if n == 1:
                 self.reset_timings()             # the closing line covers iterations 1 ... end
             with self.timed("publish"):
-                if self.states_interval and n % self.states_interval == 0:
+                if self.policy.swimmer_states(n):
                     self.states_publisher.publish(fill(self._msg["states"](),
                                                        swimmer_states_record(shard, n, self.time)))
                 self.request_publisher.publish(fill(self._msg["request"](), sample_request_record(
@@ -209,17 +210,19 @@ class Swimmer(GraphNode):
                                 + ([] if version in self.q_versions else
                                    [f"QMatrix(version {version}) from the learner"])))
             msg = self.samples
-            time, dt, final = float(msg.time), float(msg.dt), bool(msg.final)
+            start = IterationStart(n, float(msg.time), float(msg.dt), bool(msg.final))
+            time, dt, final = start.time, start.dt, start.final
             samples = np.frombuffer(msg.values, dtype=np.float64).reshape(-1, self.num_fields)
             q = self.q_versions.pop(version) if self.controller == "adversarial_q" else None
             for old in [v for v in self.q_versions if v <= version]:
                 del self.q_versions[old]
             with self.timed("sense"):
                 result = shard.sense(samples, n, time, dt, q)
-            arrivals = result.arrivals
+            arrivals, report = result.arrivals, ShardReport.of(self.shard_id, start, result)
             with self.timed("publish"):
-                self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_message_record(
-                    result.state_changes, time, self.shard_id, len(arrivals), final)))
+                self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_record(
+                    report.changes, time, shard_id=self.shard_id, num_arrivals=report.num_arrivals,
+                    final=final)))
                 if len(arrivals):
                     self.arrivals_publisher.publish(fill(self._msg["arrivals"](),
                                                          arrivals_record(arrivals, n, time, self.shard_id)))
@@ -232,7 +235,7 @@ class Swimmer(GraphNode):
                 shard.advance(dt)
             self.samples = None
             self.time = time + dt                      # t_{n+1}, as the flow computes it
-            if final or (n + 1) % self.status_interval == 0:
+            if self.policy.status(n, final):
                 self._publish_status(n, time)
             if final:
                 break

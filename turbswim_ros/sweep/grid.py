@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..core.engine import validate_config
+from ..core.run_file import RUN_PARAMETERS, validate_config
 from ..core.flow import Flow
 from ..core.params import Parameter, ParameterError, resolve
 from ..core.states import state_space as make_state_space
@@ -174,7 +174,7 @@ class Sweep:
         """
         config = self.point_config(point)
         if self.settings["runner"] == "graph" and config["run"].get("flow_state") == "auto":
-            from ..core.engine import RUN_PARAMETERS, cached_flow_path
+            from ..core.engine import cached_flow_path
 
             run = resolve(RUN_PARAMETERS, config["run"], section="run").as_dict()
             config["run"]["flow_state"] = str(cached_flow_path(config["flow"], run).resolve())

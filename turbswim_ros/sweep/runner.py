@@ -73,7 +73,8 @@ def cache_lock(flow_file: Path) -> Iterator[None]:
 
 def ensure_flow(config: Mapping[str, Any], progress: Callable[[str], None] | None = None) -> Path | None:
     """Spin up (once, under :func:`cache_lock`) the cached flow a run file with ``flow_state: auto`` needs."""
-    from ..core.engine import RUN_PARAMETERS, cached_flow_path, spin_up
+    from ..core.engine import cached_flow_path, spin_up
+    from ..core.run_file import RUN_PARAMETERS
     from ..core.params import resolve
 
     run = resolve(RUN_PARAMETERS, config.get("run") or {}, section="run").as_dict()
@@ -170,9 +171,9 @@ def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO =
     folder = Path(folder)
     meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
     started = wallclock.perf_counter()
-    from ..core.engine import load_config
+    from ..core.run_file import load_run_file
 
-    config = load_config(folder / POINT_FILE)
+    config = load_run_file(folder / POINT_FILE).engine_config()
     say = lambda text: print(text, file=out, flush=True)  # noqa: E731
     try:
         ensure_flow(config, say)
@@ -191,16 +192,21 @@ def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO =
 
 
 def _run_engine(folder: Path, config: Mapping[str, Any], meta: Mapping[str, Any], out: TextIO) -> Path:
-    from ..cli.train import ProgressPrinter, write_outputs
+    from dataclasses import replace
+
     from ..core.engine import Engine
+    from ..core.progress import ProgressPrinter
     from ..io.engine_log import EngineRecorder
+    from ..io.log_policy import LoggingPolicy
+    from ..io.run_folder import write_engine_run
 
     engine = Engine(config, progress=ProgressPrinter(stream=out),
                     messages=lambda text: print(text, file=out, flush=True))
     log_path = folder / "run.mcap"
-    with EngineRecorder(log_path, engine, swimmer_state_interval=meta["swimmer_state_interval"]) as recorder:
+    policy = replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=meta["swimmer_state_interval"])
+    with EngineRecorder(log_path, engine, policy=policy) as recorder:
         recorder.run(progress_every=5000)
-    write_outputs(engine, folder)
+    write_engine_run(folder, engine)
     return log_path
 
 

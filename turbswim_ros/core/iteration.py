@@ -1,0 +1,263 @@
+"""One iteration of a run, written once: what the flow owner, the shards and the learner do, in order.
+
+The in-process engine (:mod:`.engine`) and the three nodes of the ROS 2 graph
+(``flow_solver``, ``swimmer``, ``learner``) call these objects; the nodes only
+carry their inputs and outputs through topics. Iteration ``n``:
+
+1. **flow side** (:class:`FlowSide`): :meth:`FlowSide.begin` announces
+   ``(n, t_n, dt_n, final)``; ``dt_n`` is the CFL step of the flow at ``t_n``
+   and ``final`` is :meth:`RunClock.is_final`; :meth:`FlowSide.sample` gives
+   ``u`` and ``ω`` at the positions each shard asked for (``X_n``);
+2. **shards** (:class:`~.shard.SwimmerShard`): ``sense(samples, n, t_n, dt_n, Q)``
+   with the Q matrix of the iterations ``< n``; each shard's output becomes a
+   :class:`ShardReport` (its state changes, how many arrivals it had, ``final``)
+   and, where it had any, an :class:`~.shard.Arrivals` batch;
+3. **learner side** (:class:`LearnerSide`): once every shard's report of
+   iteration ``n`` is in, the state changes are joined sorted by swimmer id
+   and :meth:`~.learner.Learner.process` arbitrates and applies the update
+   (Q version ``v_0 + n + 1``); the arrivals of the iteration are merged in
+   the order (population, swimmer id) once every announced batch is in
+   (:class:`ArrivalJoiner`; in the graph they may come late or out of order);
+4. **shards** ``advance(dt_n)``; **flow side** :meth:`FlowSide.advance` steps the
+   DNS to ``t_{n+1}`` and computes ``dt_{n+1}``.
+
+Steps 3 and 4 are independent (the shards need iteration ``n``'s Q only at
+``n + 1``), which is what lets the graph overlap them. Nothing here imports
+rclpy; ``docs/architecture.md`` points here as the one definition of the order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+
+from .learner import Learner
+from .qlearning import StateChanges
+from .shard import Arrivals
+
+__all__ = ["ArrivalJoiner", "FlowSide", "IterationResult", "IterationStart", "LearnerSide",
+           "ProtocolError", "RunClock", "ShardReport", "merge_arrivals", "reference_scales"]
+
+
+class ProtocolError(ValueError):
+    """An input that breaks the order of an iteration (wrong step, a second report, a bad count)."""
+
+
+def reference_scales(flow: Any) -> tuple[float, float, float]:
+    """``(u_rms, ω_rms, τ_Ω = 1/ω_rms)`` that set V_s, B and ω₀: the flow's reference statistics
+    (time averages of its spin-up, or its instantaneous values when none were measured)."""
+    stats = flow.reference_statistics
+    u_rms, omega_rms = float(stats["u_rms"]), float(stats["omega_rms"])
+    return u_rms, omega_rms, 1.0 / omega_rms
+
+
+@dataclass(frozen=True)
+class RunClock:
+    """When a run ends: the first iteration with ``t_n + dt_n >= end_time``, or the ``max_steps``-th."""
+
+    end_time: float
+    max_steps: int = 0
+
+    def is_final(self, step: int, time: float, dt: float) -> bool:
+        """Whether iteration ``step`` (from ``time`` over ``dt``) is the run's last."""
+        return time + dt >= self.end_time or (self.max_steps > 0 and step + 1 == self.max_steps)
+
+
+@dataclass(frozen=True)
+class IterationStart:
+    """What the flow side announces at the start of iteration ``step``."""
+
+    step: int
+    time: float
+    dt: float
+    final: bool
+
+
+class FlowSide:
+    """The flow owner's part of an iteration: announce ``(t_n, dt_n, final)``, sample, advance."""
+
+    def __init__(self, flow: Any, clock: RunClock, step: int = 0) -> None:
+        self.flow, self.clock, self.step = flow, clock, step
+        self.dt = flow.cfl_dt()
+        self.current: IterationStart | None = None
+
+    def begin(self) -> IterationStart:
+        """Iteration ``step`` at the flow's current time (``dt`` = its CFL step there)."""
+        time = self.flow.time
+        self.current = IterationStart(self.step, time, self.dt, self.clock.is_final(self.step, time, self.dt))
+        return self.current
+
+    def sample(self, positions: np.ndarray) -> np.ndarray:
+        """``u`` and ``ω`` at ``positions`` (columns of :meth:`~.flow.Flow.sample`) at ``t_n``."""
+        return self.flow.sample(positions)
+
+    def advance(self) -> None:
+        """Step the DNS by ``dt_n``; unless that was the last iteration, compute ``dt_{n+1}``."""
+        if self.current is None or self.current.step != self.step:
+            raise ProtocolError(f"advance before begin of iteration {self.step}")
+        self.flow.step(self.current.dt)
+        self.step += 1
+        if not self.current.final:
+            self.dt = self.flow.cfl_dt()
+
+
+@dataclass(frozen=True)
+class ShardReport:
+    """What one shard tells the learner about iteration ``step``: the state changes of its masters
+    (empty ones too: a report also says the shard has finished the step), how many arrivals it had
+    (their batch travels separately), and whether the iteration was the last."""
+
+    shard_id: int
+    step: int
+    time: float
+    changes: StateChanges
+    num_arrivals: int
+    final: bool
+
+    @classmethod
+    def of(cls, shard_id: int, start: IterationStart, sensed: Any) -> "ShardReport":
+        """The report of a shard's :class:`~.shard.SenseResult` for the iteration ``start``."""
+        return cls(shard_id, start.step, start.time, sensed.state_changes, len(sensed.arrivals),
+                   start.final)
+
+
+def merge_arrivals(batches: Iterable[Arrivals]) -> Arrivals:
+    """One iteration's arrivals of all shards in the engine's order: (population, swimmer id)."""
+    batches = list(batches)
+    if not batches:
+        return Arrivals(np.zeros(0, np.uint64), np.zeros(0, np.uint8), np.zeros(0), np.zeros(0))
+    merged = [np.concatenate([getattr(b, f) for b in batches])
+              for f in ("swimmer_id", "population", "release_time", "arrival_time")]
+    order = np.lexsort((merged[0], merged[1]))
+    return Arrivals(*(a[order] for a in merged))
+
+
+class ArrivalJoiner:
+    """Joins arrival batches that may come before or after their iteration's reports, in any order.
+
+    :meth:`expect` records how many arrivals each shard announced for a step
+    (from its :class:`ShardReport`); :meth:`add` takes a batch. A step is
+    complete when every announced batch is in; :meth:`completed` yields the
+    complete steps in step order, each merged by :func:`merge_arrivals`, and
+    never a step before an earlier incomplete one.
+    """
+
+    def __init__(self, first_step: int = 0) -> None:
+        self.next_step = first_step                       # the first step not yet emitted
+        self.expected: dict[int, dict[int, int]] = {}     # step -> shard -> announced count
+        self.pending: dict[int, dict[int, Arrivals]] = {}  # step -> shard -> batch
+        self.rejected: list[tuple[int, int, str]] = []      # (step, shard, reason) found on completion
+
+    def expect(self, step: int, counts: dict[int, int]) -> None:
+        """Step ``step`` has been reported by every shard, with these arrival counts."""
+        if step < self.next_step or step in self.expected:
+            raise ProtocolError(f"arrival counts of step {step} given twice")
+        self.expected[step] = dict(counts)
+
+    def check(self, step: int, shard_id: int, batch: Arrivals, latest_step: int) -> None:
+        """Raise :class:`ProtocolError` unless ``batch`` can belong to step ``step`` of ``shard_id``;
+        ``latest_step`` is the newest step a shard may have reached."""
+        if step < self.next_step or step > latest_step:
+            when = "stale" if step < self.next_step else "future"
+            raise ProtocolError(f"{when} step {step}; expecting steps {self.next_step} to {latest_step}")
+        if not len(batch):
+            raise ProtocolError("no arrivals (a shard sends Arrivals only when it has some)")
+        if shard_id in self.pending.get(step, {}):
+            raise ProtocolError("a second message of this shard for this step")
+        announced = self.expected.get(step, {}).get(shard_id)
+        if announced is not None and announced != len(batch):
+            raise ProtocolError(f"{len(batch)} arrivals, the shard reported {announced}")
+
+    def add(self, step: int, shard_id: int, batch: Arrivals) -> None:
+        """Keep a batch (checked with :meth:`check` by the caller) until its step is complete."""
+        self.pending.setdefault(step, {})[shard_id] = batch
+
+    def completed(self) -> list[tuple[int, Arrivals, list[int]]]:
+        """Every step now complete, in order: (step, its merged arrivals, the shards they came from)."""
+        out = []
+        while (step := self.next_step) in self.expected:
+            expected, pending = self.expected[step], self.pending.get(step, {})
+            if any(count and shard not in pending for shard, count in expected.items()):
+                break
+            shards = []
+            for shard in sorted(pending):
+                if expected.get(shard, 0) == len(pending[shard]):
+                    shards.append(shard)
+                else:                                   # came before its report, and disagrees with it
+                    self.rejected.append((step, shard, f"{len(pending[shard])} arrivals, the shard "
+                                          f"reported {expected.get(shard, 0)}"))
+            out.append((step, merge_arrivals(pending[k] for k in shards), shards))
+            self.pending.pop(step, None)
+            del self.expected[step]
+            self.next_step = step + 1
+        return out
+
+    @property
+    def waiting(self) -> bool:
+        """Whether announced arrivals are still missing."""
+        return bool(self.expected)
+
+
+@dataclass(frozen=True)
+class IterationResult:
+    """What the learner side made of iteration ``step``."""
+
+    step: int
+    time: float
+    final: bool
+    changes: StateChanges
+    applied: Any
+    reports: tuple[ShardReport, ...]
+
+
+class LearnerSide:
+    """The learner's part of an iteration: collect every shard's report, join, update Q."""
+
+    def __init__(self, learner: Learner, num_shards: int, step: int = 0) -> None:
+        self.learner, self.num_shards, self.step = learner, num_shards, step
+        self.reports: dict[int, ShardReport] = {}
+        self.finished = False
+        self.arrivals = ArrivalJoiner(step)
+
+    def check(self, report: ShardReport) -> None:
+        """Raise :class:`ProtocolError` unless ``report`` is the next one expected of its shard."""
+        if self.finished:
+            raise ProtocolError("the run is over")
+        if not 0 <= report.shard_id < self.num_shards:
+            raise ProtocolError(f"shard_id {report.shard_id} outside [0, {self.num_shards - 1}]")
+        if report.step != self.step:
+            when = "stale" if report.step < self.step else "future"
+            raise ProtocolError(f"{when} step {report.step}; the learner is at step {self.step}")
+        if report.shard_id in self.reports:
+            raise ProtocolError("a second message of this shard for this step")
+
+    def add(self, report: ShardReport) -> None:
+        """Take one shard's report of the current iteration (checked with :meth:`check`)."""
+        self.check(report)
+        self.reports[report.shard_id] = report
+
+    @property
+    def ready(self) -> bool:
+        """Whether every shard has reported the current iteration."""
+        return len(self.reports) == self.num_shards
+
+    def missing(self) -> list[int]:
+        """Shards whose report of the current iteration is not in."""
+        return sorted(set(range(self.num_shards)) - set(self.reports))
+
+    def process(self) -> IterationResult:
+        """Join the reports (sorted by swimmer id), arbitrate and apply the update; next iteration."""
+        if not self.ready:
+            raise ProtocolError(f"iteration {self.step}: no report from shard(s) {self.missing()}")
+        reports = tuple(self.reports[k] for k in range(self.num_shards))
+        n = self.step
+        changes = StateChanges.concatenate([r.changes for r in reports], step=n)
+        applied = self.learner.process(changes)
+        final = any(r.final for r in reports)
+        self.arrivals.expect(n, {r.shard_id: r.num_arrivals for r in reports})
+        self.reports = {}
+        self.step = n + 1
+        self.finished = final
+        return IterationResult(n, reports[0].time, final, changes, applied, reports)
