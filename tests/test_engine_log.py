@@ -169,8 +169,10 @@ def test_every_timestamp_is_the_simulation_time(recorded):
                     f"{topic}: the stamp is the message's simulation time to 1 ns"
     clock = [message.log_time for topic, message, _ in everything if topic == topics.CLOCK]
     step_times = {m.step: message.log_time for topic, message, m in everything if topic == topics.STATE_CHANGES}
-    assert clock == [step_times[n] for n in range(0, STEPS, GRAPH["log_clock_interval"])], \
+    end = nanoseconds_from_stamp({"sec": 0, "nanosec": 0}) + round(recorded["engine"].flow.time * 1e9)
+    assert clock[:-1] == [step_times[n] for n in range(0, STEPS, GRAPH["log_clock_interval"])], \
         "/clock: the time t_n of every log_clock_interval-th iteration n < N (the logging policy)"
+    assert abs(clock[-1] - end) <= 1 and clock[-1] == log_times[-1], "a last /clock at the end t_N"
 
 
 def test_state_changes_announce_the_arrivals_and_the_final_iteration(recorded):

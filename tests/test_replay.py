@@ -56,10 +56,10 @@ PROCESS_TIMEOUT = 60.0
 def recorded(tmp_path_factory) -> dict:
     folder = tmp_path_factory.mktemp("replay")
     path = folder / "run.mcap"
-    engine = Engine({section: dict(values) for section, values in CONFIG.items()})
+    engine = Engine({**{section: dict(values) for section, values in CONFIG.items()},
+                     "graph": {"swimmer_states_interval": 10, "snapshot_interval": 50}})
     times, q_after = [], []
-    with EngineRecorder(path, engine, swimmer_state_interval=10, snapshot_interval=50,
-                        chunk_size=1 << 14) as recorder:
+    with EngineRecorder(path, engine, chunk_size=1 << 14) as recorder:
         for n in range(STEPS):
             record = engine.step()
             recorder.record(record, final=n == STEPS - 1)

@@ -46,9 +46,9 @@ def recorded(tmp_path_factory):
         "flow": {"dimension": 2, "n": 32, "dt_max": 0.02},
         "swimmers": {"num_swimmers": 200, "release_distance": 0.15, "target_radius": 0.04},
         "learning": {"epsilon": 0.1, "learning_rate": 0.1},
+        "graph": {"swimmer_states_interval": 10, "snapshot_interval": 50},
     })
-    with EngineRecorder(path, engine, swimmer_state_interval=10, snapshot_interval=50,
-                        chunk_size=1 << 14) as recorder:
+    with EngineRecorder(path, engine, chunk_size=1 << 14) as recorder:
         recorder.run(steps=STEPS)
     return {"path": path, "engine": engine, "folder": folder}
 
@@ -122,7 +122,7 @@ def test_summary_numbers_equal_the_statistics_of_the_engine_arrivals(recorded, r
         [engine.state_space.action_labels[a] for a in engine.learner.control_map()]
     assert cmap["state_labels"] == engine.state_space.state_labels
     assert summary["counts"]["arrivals"] == len(log)
-    assert summary["flow"]["samples"] == STEPS // 20 + 1
+    assert summary["flow"]["samples"] == STEPS // 20, "diagnostics of iterations 0, 20, ... < N"
     markdown = (report["out"] / "summary.md").read_text(encoding="utf-8")
     assert f"{means['smart'] / engine.tau_omega:.3f}" in markdown, "Markdown shows ⟨T⟩ smart in τ_Ω"
     assert f"{means['smart'] / means['naive']:.3f}" in markdown, "Markdown shows the ratio"
@@ -136,8 +136,8 @@ def test_run_data_holds_the_logged_arrays(recorded):
     times, maps = run.control_maps()
     assert maps.shape == (times.size, 12) and run.q_values.shape[1:] == (12, 4)
     np.testing.assert_array_equal(run.q_values[-1], engine.learner.q)
-    assert run.spectra.shape == (STEPS // 20 + 1, run.wavenumber.size)
-    assert len(run.swimmer_states) == STEPS // 10 + 1 and len(run.vorticity) == STEPS // 50 + 1
+    assert run.spectra.shape == (STEPS // 20, run.wavenumber.size), "iterations 0, 20, ... < N"
+    assert len(run.swimmer_states) == STEPS // 10 and len(run.vorticity) == STEPS // 50
     np.testing.assert_array_equal(run.arrivals.arrival_time, engine.arrivals.arrival_time)
 
 

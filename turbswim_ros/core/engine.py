@@ -161,7 +161,7 @@ class Engine:
                                sections["learning"], rng=seeds["arbitration"])
         learning = self.learner.params
         self.shards = [
-            SwimmerShard(sections["swimmers"], self.state_space, dim=self.flow.dim,
+            SwimmerShard(self.sections["swimmers"], self.state_space, dim=self.flow.dim,
                          length=self.flow.length, seed=seeds["swimmers"], u_rms=self.u_rms,
                          omega_rms=self.omega_rms, epsilon=learning.epsilon,
                          tie_break=learning.tie_break, shard_id=k,

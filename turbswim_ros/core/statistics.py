@@ -83,21 +83,11 @@ class ArrivalLog:
         self._columns.append(dict(zip(_ARRIVAL_COLUMNS, (swimmer_id, population, release_time,
                                                           arrival_time))))
 
-    @property
-    def swimmer_id(self) -> np.ndarray:
-        return self._columns.view("swimmer_id")
-
-    @property
-    def population(self) -> np.ndarray:
-        return self._columns.view("population")
-
-    @property
-    def release_time(self) -> np.ndarray:
-        return self._columns.view("release_time")
-
-    @property
-    def arrival_time(self) -> np.ndarray:
-        return self._columns.view("arrival_time")
+    # the columns, as views of the log's arrays (no copy)
+    swimmer_id = property(lambda self: self._columns.view("swimmer_id"))
+    population = property(lambda self: self._columns.view("population"))
+    release_time = property(lambda self: self._columns.view("release_time"))
+    arrival_time = property(lambda self: self._columns.view("arrival_time"))
 
     @property
     def travel_time(self) -> np.ndarray:

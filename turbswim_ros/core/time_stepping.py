@@ -209,6 +209,14 @@ class _Cache(OrderedDict):
 
 # ----------------------------------------------------------------------- schemes
 
+def _bind(scheme: Any, equation: Equation) -> tuple[int, ...]:
+    """Attach ``equation`` and its linear operator (contiguous, real) to a scheme; the state shape."""
+    scheme.equation = equation
+    scheme.linear = np.ascontiguousarray(equation.linear, dtype=float)
+    scheme._size = scheme.linear.size
+    return tuple(equation.state_shape)
+
+
 class IntegratingFactorRK3:
     """Integrating-factor SSP-RK3 (Shu & Osher 1988); order 3, self-starting.
 
@@ -226,10 +234,7 @@ class IntegratingFactorRK3:
     stages = 3
 
     def __init__(self, equation: Equation) -> None:
-        self.equation = equation
-        self.linear = np.ascontiguousarray(equation.linear, dtype=float)
-        self._size = self.linear.size
-        shape = tuple(equation.state_shape)
+        shape = _bind(self, equation)
         self._stage = np.zeros(shape, dtype=complex)
         self._tendency = np.zeros(shape, dtype=complex)
         self._factors = _Cache()
@@ -277,18 +282,13 @@ class ExponentialAB2:
     construction or :meth:`reset` is ETD1, ``u_1 = e^{Lh} u_0 + h φ1 N_0``.
     """
 
-    order = 2
-    stages = 1
+    order, stages = 2, 1
 
     def __init__(self, equation: Equation) -> None:
-        self.equation = equation
-        self.linear = np.ascontiguousarray(equation.linear, dtype=float)
-        self._size = self.linear.size
-        shape = tuple(equation.state_shape)
-        self._current = np.zeros(shape, dtype=complex)
-        self._previous = np.zeros(shape, dtype=complex)
-        self._previous_dt: float | None = None
         self._factors = _Cache()
+        self._previous_dt: float | None = None
+        shape = _bind(self, equation)
+        self._current, self._previous = np.zeros(shape, dtype=complex), np.zeros(shape, dtype=complex)
 
     @property
     def first_tendency(self) -> np.ndarray:

@@ -103,7 +103,7 @@ def _from_log(shape: tuple[int, int], learning: Mapping[str, Any], rng: np.rando
     if not recorded.complete:
         out.warnings.append(f"{path} is damaged: Q taken from its readable part ({recorded.recovery})")
     out.warnings.append("a log holds no arbitration generator state: arbitration is seeded from "
-                        "the run seed like a fresh learner's, not continued from the earlier run")
+                        "run.seed like a fresh learner's, not continued from the earlier run")
     return out
 
 

@@ -35,6 +35,7 @@ recorded run equals an unrecorded one bitwise).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from typing import Any, Mapping
 
@@ -80,7 +81,7 @@ def resolved_parameters(engine: Any) -> dict[str, dict[str, Any]]:
     return out
 
 
-class EngineRecorder:
+class EngineRecorder(contextlib.AbstractContextManager):
     """Writes an engine run to an MCAP file in the ROS 2 profile (see the module docstring).
 
     ``policy`` defaults to the engine's (:attr:`Engine.logging_policy`, from
@@ -122,9 +123,6 @@ class EngineRecorder:
             raise
 
     # ------------------------------------------------------------------ context
-    def __enter__(self) -> EngineRecorder:
-        return self
-
     def __exit__(self, *exc: object) -> None:
         self.close()
 
@@ -197,7 +195,9 @@ class EngineRecorder:
                 self._write(topics.SHARD_STATUS, shard_status_record(
                     step, time, shard.shard_id, len(engine.shards), 3 * shard.num_local, changes,
                     arrived, 0))
-        if not final:
+        if final:           # the end of the run, t_N: the file's last time
+            self._write(topics.CLOCK, clock_record(engine.flow.time))
+        else:
             self.begin()
 
     def run(self, *, steps: int | None = None, progress_every: int = 500) -> None:

@@ -52,6 +52,7 @@ class GraphRecorder:
                                  flush_interval=graph["mcap_flush_interval"])
         self.start_ns = 0
         self.clock_count = 0
+        self._unlogged_clock: tuple[int, str, bytes] | None = None
         self.reference: dict[str, Any] | None = None
         self.node_parameters: dict[str, dict[str, Any]] = {}
         self._encoder = MessageEncoder()
@@ -75,7 +76,17 @@ class GraphRecorder:
         """``/clock`` of iteration ``n`` (the ``n``-th received; in order, reliable) per the policy."""
         if self.policy.clock(self.clock_count):
             self.write(topic, data)
+            self._unlogged_clock = None
+        else:
+            self._unlogged_clock = (self.clock_count, topic, data)
         self.clock_count += 1
+
+    def end_clock(self, steps: int) -> None:
+        """Log the end-of-run ``/clock`` (``t_N``, the ``steps``-th received) if the policy skipped it."""
+        if self._unlogged_clock is not None and self._unlogged_clock[0] == steps:
+            _, topic, data = self._unlogged_clock
+            self.write(topic, data)
+            self._unlogged_clock = None
 
     def sample_traffic(self, topic: str, data: bytes) -> None:
         """A per-step message of the flow–shard traffic, kept every ``log_samples_interval`` steps."""

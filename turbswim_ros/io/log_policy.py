@@ -7,7 +7,8 @@ and a graph log of the same run hold the same messages (``docs/mcap.md``):
 =========================  ==========================================  ====================
 topic                      logged for iteration ``n`` when             stamp
 =========================  ==========================================  ====================
-``/clock``                 ``n % graph.log_clock_interval == 0``       ``t_n``
+``/clock``                 ``n % graph.log_clock_interval == 0``;      ``t_n``
+                           and once at the end (``t_N``)
 flow diagnostics, E(k)     ``n % run.diagnostics_interval == 0``       ``t_n``
 vorticity snapshot         ``n % graph.snapshot_interval == 0``        ``t_n``
 swimmer states (per shard) ``n % graph.swimmer_states_interval == 0``  ``t_n``

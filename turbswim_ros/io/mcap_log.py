@@ -1,5 +1,9 @@
 """Logging serialized ROS 2 messages to an MCAP file in the ROS 2 profile, without rclpy.
 
+(Over 500 lines on purpose: the writer and its crash safety — chunk flushing,
+signal-safe critical sections, finish on signals and at exit — are one
+mechanism; split, each half would have to know the other's locking.)
+
 The learner node receives every topic with raw subscriptions (``raw=True``): the
 callbacks get the CDR bytes as they travelled on the wire, and
 :meth:`McapLogger.write` stores them unchanged (no decode / re-encode), so a

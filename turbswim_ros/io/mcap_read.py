@@ -15,6 +15,8 @@ schema), raises :class:`McapError` saying so (see :func:`check_ros2_profile`).
 
 from __future__ import annotations
 
+import contextlib
+
 import os
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Mapping, NamedTuple, Union
@@ -132,7 +134,7 @@ def check_ros2_profile(profile: str, library: str, schema_names: Iterable[str] |
             f"{PACKAGE_NAME}/ schema among {sorted(names) or 'none'}")
 
 
-class McapLog:
+class McapLog(contextlib.AbstractContextManager):
     """An open turbswim_ros MCAP log (a context manager); see the module docstring."""
 
     def __init__(self, path: str | os.PathLike[str], *, require_package: bool = True) -> None:
@@ -154,9 +156,6 @@ class McapLog:
 
     def close(self) -> None:
         self._source.close()
-
-    def __enter__(self) -> McapLog:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

@@ -175,6 +175,7 @@ class FlowSolver(GraphNode):
                 side.advance()               # overlaps with the shards' sensing and integration
             if start.final:
                 break
+        self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))     # the end, t_N
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
                                f"{self.dropped} message(s) dropped; {self.timings()}")
         self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,

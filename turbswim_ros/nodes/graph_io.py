@@ -179,6 +179,9 @@ def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int,
         raise Rejected(f"shard_id {msg.shard_id}, this shard is {shard_id}")
     if int(msg.num_fields) != num_fields:
         raise Rejected(f"num_fields {msg.num_fields}, expected {num_fields}")
+    dim = 2 if num_fields == 3 else 3
+    if int(msg.dimension) != dim:
+        raise Rejected(f"dimension {msg.dimension}, but {num_fields} fields are a {dim}D flow's")
     if not (math.isfinite(msg.dt) and msg.dt > 0 and math.isfinite(msg.time)):
         raise Rejected(f"time {msg.time} / dt {msg.dt} not finite and positive")
     _length("values", msg.values, 3 * count * num_fields)
@@ -280,6 +283,8 @@ def arrivals_from_message(msg: Any, *, num_shards: int, bounds: np.ndarray) -> A
     population = ndarray_from_field(msg.population, np.uint8)
     if not np.isin(population, (MASTER, NAIVE)).all():
         raise Rejected(f"population must be {MASTER} (smart) or {NAIVE} (naive)")
+    if count and np.unique(np.stack([ids, population.astype(np.uint64)]), axis=1).shape[1] != count:
+        raise Rejected("a swimmer arrives twice in one message (same population and id)")
     release = ndarray_from_field(msg.release_time, np.float64)
     arrival = ndarray_from_field(msg.arrival_time, np.float64)
     _finite("release_time", release)

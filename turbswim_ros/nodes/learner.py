@@ -24,9 +24,10 @@ the end the run folder gets the arrays and the summary made from the log
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import yaml
@@ -63,10 +64,10 @@ class LearnerNode(GraphNode):
 
     def __init__(self, stop: StopFlag) -> None:
         super().__init__(NODE_NAME, stop)
-        from turbswim_ros.msg import (Arrivals, ControlAction, ControlObservation, FlowDiagnostics,
-                                      FlowSamples, QMatrix, SampleRequest, ShardStatus, StateChanges,
-                                      SwimmerStates, VorticitySnapshot)
+        import turbswim_ros.msg as interfaces
 
+        Arrivals, StateChanges, QMatrix = interfaces.Arrivals, interfaces.StateChanges, interfaces.QMatrix
+        FlowDiagnostics = interfaces.FlowDiagnostics
         self._types = {"Arrivals": Arrivals, "StateChanges": StateChanges, "FlowDiagnostics": FlowDiagnostics}
         self._QMatrix = QMatrix
         self.sections, self.given = declare_sections(self, SECTIONS)
@@ -124,15 +125,17 @@ class LearnerNode(GraphNode):
         self._subscribe(topics.PARAMETERS, String, latched_qos(depth=100), self.on_parameters)
         self._subscribe(topics.FLOW_DIAGNOSTICS, FlowDiagnostics, lockstep, self.on_diagnostics)
         self._subscribe(topics.CLOCK, Clock, lockstep, lambda data: self.recorder.clock(topics.CLOCK, data))
-        for topic, msg_type in ((topics.VORTICITY_SNAPSHOT, VorticitySnapshot),
-                                (topics.SWIMMER_STATES, SwimmerStates), (topics.SHARD_STATUS, ShardStatus)):
+        for topic, msg_type in ((topics.VORTICITY_SNAPSHOT, interfaces.VorticitySnapshot),
+                                (topics.SWIMMER_STATES, interfaces.SwimmerStates),
+                                (topics.SHARD_STATUS, interfaces.ShardStatus)):
             self._subscribe(topic, msg_type, lockstep, self._log_as_received(topic))
         if graph["log_samples_interval"]:
-            traffic = [(topics.SAMPLE_REQUESTS, SampleRequest)]
-            traffic += [(topics.flow_samples(k), FlowSamples) for k in range(self.num_shards)]
+            traffic = [(topics.SAMPLE_REQUESTS, interfaces.SampleRequest)]
+            traffic += [(topics.flow_samples(k), interfaces.FlowSamples) for k in range(self.num_shards)]
             if self.sections["swimmers"]["controller"] == "external":
-                traffic += [(topics.control_observation(k), ControlObservation) for k in range(self.num_shards)]
-                traffic += [(topics.control_action(k), ControlAction) for k in range(self.num_shards)]
+                traffic += [(topics.control_observation(k), interfaces.ControlObservation)
+                            for k in range(self.num_shards)]
+                traffic += [(topics.control_action(k), interfaces.ControlAction) for k in range(self.num_shards)]
             for topic, msg_type in traffic:
                 self._subscribe(topic, msg_type, lockstep,
                                 lambda data, topic=topic: self.recorder.sample_traffic(topic, data))
@@ -161,6 +164,14 @@ class LearnerNode(GraphNode):
             except Exception as exc:                  # deserialization of foreign bytes
                 self.drop(f"message on {topic}", f"unreadable ({type(exc).__name__}: {exc})")
         return guarded
+
+    @contextlib.contextmanager
+    def _checking(self, what: str) -> Iterator[None]:
+        """Drop (and count) the message ``what`` if a check in the block refuses it."""
+        try:
+            yield
+        except (Rejected, ProtocolError) as exc:
+            self.drop(what, str(exc))
 
     def _decode(self, data: bytes, kind: str) -> Any:
         return deserialize_message(data, self._types[kind])
@@ -195,20 +206,22 @@ class LearnerNode(GraphNode):
     def on_state_changes(self, data: bytes) -> None:
         msg = self._decode(data, "StateChanges")
         space = self.state_space
-        changes = state_changes_from_message(msg, num_shards=self.num_shards, bounds=self.bounds,
-                                             num_states=space.num_states, num_actions=space.num_actions)
-        self.side.add(ShardReport(int(msg.shard_id), int(msg.step), float(msg.time), changes,
-                                  int(msg.num_arrivals), bool(msg.final)))
-        self.recorder.write(topics.STATE_CHANGES, data)
+        with self._checking(f"StateChanges(step {msg.step}, shard {msg.shard_id})"):
+            changes = state_changes_from_message(msg, num_shards=self.num_shards, bounds=self.bounds,
+                                                 num_states=space.num_states, num_actions=space.num_actions)
+            self.side.add(ShardReport(int(msg.shard_id), int(msg.step), float(msg.time), changes,
+                                      int(msg.num_arrivals), bool(msg.final)))
+            self.recorder.write(topics.STATE_CHANGES, data)
 
     def on_arrivals(self, data: bytes) -> None:
         msg = self._decode(data, "Arrivals")
-        batch = arrivals_from_message(msg, num_shards=self.num_shards, bounds=self.bounds)
         step, shard = int(msg.step), int(msg.shard_id)
-        self.side.arrivals.check(step, shard, batch, latest_step=self.side.step + 1)
-        self.side.arrivals.add(step, shard, batch)
-        self.arrival_bytes[step, shard] = data
-        self._flush_arrivals()
+        with self._checking(f"Arrivals(step {step}, shard {shard})"):
+            batch = arrivals_from_message(msg, num_shards=self.num_shards, bounds=self.bounds)
+            self.side.arrivals.check(step, shard, batch, latest_step=self.side.step + 1)
+            self.side.arrivals.add(step, shard, batch)
+            self.arrival_bytes[step, shard] = data
+            self._flush_arrivals()
 
     def _flush_arrivals(self) -> None:
         """Log and keep, in step order, the arrivals of every step whose batches are all in."""
@@ -264,9 +277,12 @@ class LearnerNode(GraphNode):
                 self._checkpoint()
             if result.final:
                 break
-        self.spin_until(lambda: not self.side.arrivals.waiting, lambda: "the arrivals of the last steps "
-                        f"(reported but not received: steps >= {self.side.arrivals.next_step})",
+        steps = n + 1
+        self.spin_until(lambda: not self.side.arrivals.waiting and self.recorder.clock_count > steps,
+                        lambda: "the arrivals of the last steps (reported but not received: steps >= "
+                        f"{self.side.arrivals.next_step}) and the end-of-run /clock",
                         timeout=min(self.timeout_s, 10.0))
+        self.recorder.end_clock(steps)
         self.spin_for(0.3)                    # the last status, states and clock messages
         self.get_logger().info(f"done: {n + 1} steps, Q version {self.learner.version}, "
                                f"{len(self.arrivals)} arrivals, {self.dropped} message(s) dropped; "

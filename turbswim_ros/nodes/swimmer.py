@@ -167,7 +167,7 @@ class Swimmer(GraphNode):
         self.spin_until(lambda: self.reference is not None,
                         f"the flow solver's reference statistics on {topics.FLOW_REFERENCE}")
         ref = self.reference
-        self.shard = SwimmerShard(self.given["swimmers"], self.state_space, dim=self.dim,
+        self.shard = SwimmerShard(self.sections["swimmers"], self.state_space, dim=self.dim,
                                   length=self.length, seed=self.seed, u_rms=float(ref.u_rms),
                                   omega_rms=float(ref.omega_rms),
                                   epsilon=self.sections["learning"]["epsilon"],

@@ -1,5 +1,8 @@
 """The paper's figures from a :class:`~turbswim_ros.report.rundata.RunData`, as PNG files.
 
+(Over 500 lines on purpose: one short function per figure of the paper plus
+their shared style helpers; split by figure, the styles would drift apart.)
+
 One function per figure, each modelled on a figure of the paper (Alageshan,
 Verma, Bec, Pandit) and drawn from the log alone:
 
