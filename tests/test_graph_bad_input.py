@@ -174,25 +174,31 @@ def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_co
     import turbswim_ros.msg as msgs
     from turbswim_ros.nodes.graph_io import lockstep_qos, q_qos
 
-    config = write_config(tmp_path, graph={"max_steps": INJECT_STEPS, "log_samples_interval": 0})
-    process = spawn_built(launch_command(config, tmp_path / "runs", "injected", "--shards", "2"))
+    # The injector exists before the graph, and the graph waits for it (graph.clock_observers):
+    # under load DDS discovery can take longer than the whole run.
+    config = write_config(tmp_path, graph={"max_steps": INJECT_STEPS, "log_samples_interval": 0,
+                                           "clock_observers": 1})
     node = rclpy.create_node("bad_input_injector", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
+    clocks = []
+    node.create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
+    bad = _bad_messages(msgs)
+    publishers = {}
+    for topic, msg, _ in bad:
+        if topic not in publishers:
+            qos = q_qos() if topic == topics.Q_MATRIX else lockstep_qos()
+            publishers[topic] = node.create_publisher(type(msg), topic, qos)
+    receivers = {topics.SAMPLE_REQUESTS: 1, topics.flow_samples(0): 1, topics.Q_MATRIX: 2,
+                 topics.STATE_CHANGES: 1, topics.ARRIVALS: 1}
+    process = spawn_built(launch_command(config, tmp_path / "runs", "injected", "--shards", "2"))
     try:
-        clocks = []
-        node.create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
-        bad = _bad_messages(msgs)
-        publishers = {}
-        for topic, msg, _ in bad:
-            if topic not in publishers:
-                qos = q_qos() if topic == topics.Q_MATRIX else lockstep_qos()
-                publishers[topic] = node.create_publisher(type(msg), topic, qos)
         # inject once every receiver is connected and step 0 is well past (so "stale" is stale)
         _spin_until(executor, lambda: len(clocks) >= 10 or process.poll() is not None, 120,
                     "the graph to pass step 10")
         assert process.poll() is None, "the graph ended before the injection:\n" + process.stdout.read()
-        _spin_until(executor, lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()),
+        _spin_until(executor, lambda: all(publishers[t].get_subscription_count() >= k
+                                          for t, k in receivers.items()),
                     30, "the graph's subscriptions to match the injector")
         for topic, msg, _ in bad:
             publishers[topic].publish(msg)

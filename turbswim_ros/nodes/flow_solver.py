@@ -133,6 +133,14 @@ class FlowSolver(GraphNode):
             return
         self.requests[int(msg.shard_id)] = positions.copy()
 
+    def _wait_observers(self, observers: int) -> None:
+        """Wait for ``graph.clock_observers`` /clock subscribers beside the learner (bounded)."""
+        if observers:
+            count = self.clock_publisher.get_subscription_count
+            self.spin_until(lambda: count() >= 1 + observers,
+                            lambda: f"{observers} observer(s) of {topics.CLOCK} besides the learner "
+                                    f"(graph.clock_observers; {count() - 1} matched)")
+
     # -- the lockstep --------------------------------------------------------
     def run(self) -> None:
         flow, policy = self.flow, self.policy
@@ -144,6 +152,7 @@ class FlowSolver(GraphNode):
                           + [(self.clock_publisher, "the learner"),
                              (self.diagnostics_publisher, "the learner"),
                              (self.snapshot_publisher, "the learner")])
+        self._wait_observers(self.sections["graph"]["clock_observers"])
         side = FlowSide(flow, RunClock(self.end_time, self.max_steps))
         while True:
             n = side.step
