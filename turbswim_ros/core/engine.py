@@ -132,6 +132,7 @@ class StepRecord:
     applied: Any
     final: bool = False
     reports: tuple[ShardReport, ...] = ()
+    shard_arrivals: tuple[Arrivals, ...] = ()     # each shard's own batch (the log has one per shard)
 
 
 @dataclass
@@ -170,7 +171,7 @@ class Engine:
         self.arrivals = ArrivalLog()
         self.start_time = self.flow.time
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time))
-        self.learner_side = LearnerSide(self.learner, len(self.shards))
+        self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False)
 
     @property
     def end_time(self) -> float:
@@ -194,12 +195,11 @@ class Engine:
     def step(self) -> StepRecord:
         """One iteration, in the order of :mod:`.iteration`."""
         start = self.flow_side.begin()
-        self.learner_side.finished = False       # the engine may run on past a final iteration
         if start.step % self.run_params.diagnostics_interval == 0:
             self.flow_diagnostics.append({"step": start.step, **self.flow.diagnostics()})
         samples = self.flow_side.sample(np.concatenate([s.sample_positions() for s in self.shards]))
         q_before = self.learner.q.copy()          # the Q of iterations < n
-        offset, reports, joiner = 0, [], self.learner_side.arrivals
+        offset, reports, batches, joiner = 0, [], [], self.learner_side.arrivals
         for k, s in enumerate(self.shards):
             rows = 3 * s.num_local
             sensed = s.sense(samples[offset:offset + rows], start.step, start.time, start.dt, q_before)
@@ -207,6 +207,7 @@ class Engine:
             report = ShardReport.of(k, start, sensed)
             self.learner_side.add(report)
             reports.append(report)
+            batches.append(sensed.arrivals)
             if len(sensed.arrivals):
                 joiner.add(start.step, k, sensed.arrivals)
         result = self.learner_side.process()
@@ -218,7 +219,7 @@ class Engine:
             s.advance(start.dt)
         self.flow_side.advance()
         return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
-                          result.final, tuple(reports))
+                          result.final, tuple(reports), tuple(batches))
 
     def run(self, *, steps: int | None = None, progress_every: int = 500,
             on_step: Callable[[StepRecord], None] | None = None) -> None:

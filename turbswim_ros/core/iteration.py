@@ -215,8 +215,12 @@ class IterationResult:
 class LearnerSide:
     """The learner's part of an iteration: collect every shard's report, join, update Q."""
 
-    def __init__(self, learner: Learner, num_shards: int, step: int = 0) -> None:
+    def __init__(self, learner: Learner, num_shards: int, step: int = 0, *,
+                 close_on_final: bool = True) -> None:
+        """``close_on_final``: refuse every report after a final iteration (the graph, where a
+        report after the end is an error); the engine passes False, since its caller may step on."""
         self.learner, self.num_shards, self.step = learner, num_shards, step
+        self.close_on_final = close_on_final
         self.reports: dict[int, ShardReport] = {}
         self.finished = False
         self.arrivals = ArrivalJoiner(step)
@@ -259,5 +263,5 @@ class LearnerSide:
         self.arrivals.expect(n, {r.shard_id: r.num_arrivals for r in reports})
         self.reports = {}
         self.step = n + 1
-        self.finished = final
+        self.finished = final and self.close_on_final
         return IterationResult(n, reports[0].time, final, changes, applied, reports)

@@ -39,8 +39,6 @@ import contextlib
 import os
 from typing import Any, Mapping
 
-import numpy as np
-
 from .. import topics
 from .cdr import MessageEncoder
 from .log_policy import LoggingPolicy
@@ -170,16 +168,12 @@ class EngineRecorder(contextlib.AbstractContextManager):
         engine, policy = self.engine, self.policy
         final = bool(step_record.final) if final is None else bool(final)
         step, time = int(step_record.step), float(step_record.time)
-        arrivals = step_record.arrivals
-        for report in step_record.reports:
+        for report, batch in zip(step_record.reports, step_record.shard_arrivals, strict=True):
             k = report.shard_id
             self._write(topics.STATE_CHANGES, state_changes_record(
                 report.changes, time, shard_id=k, num_arrivals=report.num_arrivals, final=final))
             if report.num_arrivals:
-                rows = np.flatnonzero(np.isin(arrivals.swimmer_id, engine.shards[k].master.ids))
-                part = type(arrivals)(*(getattr(arrivals, name)[rows] for name in
-                                        ("swimmer_id", "population", "release_time", "arrival_time")))
-                self._write(topics.ARRIVALS, arrivals_record(part, step, time, k))
+                self._write(topics.ARRIVALS, arrivals_record(batch, step, time, k))
             counters = self._status[k]
             counters[0] += len(report.changes)
             counters[1] += report.num_arrivals

@@ -44,16 +44,20 @@ def _every(n: int, interval: int) -> bool:
 
 @dataclass(frozen=True)
 class LoggingPolicy:
-    """Intervals (in iterations) of every periodic record of a run's log (module docstring)."""
+    """Intervals (in iterations) of every periodic record of a run's log (module docstring).
 
-    diagnostics_interval: int = 200
-    clock_interval: int = 10
-    snapshot_interval: int = 1000
-    swimmer_states_interval: int = 100
-    q_interval: int = 100
-    status_interval: int = 100
-    samples_interval: int = 0
-    snapshot_decimation: int = 0
+    No defaults here: the defaults and ranges are the ``run`` and ``graph``
+    declarations of :mod:`turbswim_ros.core.run_file`, read by :meth:`from_sections`.
+    """
+
+    diagnostics_interval: int
+    clock_interval: int
+    snapshot_interval: int
+    swimmer_states_interval: int
+    q_interval: int
+    status_interval: int
+    samples_interval: int
+    snapshot_decimation: int
 
     @classmethod
     def from_sections(cls, run: Mapping[str, Any], graph: Mapping[str, Any]) -> "LoggingPolicy":
