@@ -7,16 +7,20 @@ The same processes as ``python -m turbswim_ros.cli.launch_graph`` (which also
 works without ``ros2``): ``flow_solver``, ``swimmer_0`` … ``swimmer_{N-1}``,
 ``learner`` and, with ``controller:=external``, ``naive_controller``; every
 node reads ``params_file`` (default: this package's ``config/graph2d.yaml``).
-The launch ends when the learner exits (the run is over, or it failed).
+The launch ends when every node has exited: at the end of the run each node
+exits by itself (status 0). If a node fails (non-zero status, e.g. 2 for an
+invalid parameter, 1 for a timeout naming what it waited for), the others are
+stopped and ``ros2 launch`` exits with status 1, naming the node. Ctrl-C
+reaches every node, which stops at its next safe point (the learner closes
+its MCAP log and writes the run folder).
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -43,9 +47,19 @@ def _graph(context, *args, **kwargs):
     nodes.append(learner)
     if controller == "external":
         nodes.append(node("naive_controller", "naive_controller"))
-    nodes.append(RegisterEventHandler(OnProcessExit(target_action=learner,
-                                                    on_exit=[EmitEvent(event=Shutdown())])))
+    watched = list(nodes)
+    nodes += [RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_stop_on_failure)) for n in watched]
     return nodes
+
+
+def _stop_on_failure(event, context):
+    """A node that exits non-zero (outside a shutdown) ends the launch with an error naming it."""
+    if event.returncode != 0 and not context.is_shutdown:
+        # An exception here makes launch stop every other node and return status 1.
+        name = event.action.node_name.rsplit("/", 1)[-1]
+        raise RuntimeError(f"node {name} exited with status {event.returncode} (2: invalid "
+                           "parameter, 1: error; its message is above); the other nodes are stopped")
+    return None
 
 
 def generate_launch_description():
