@@ -35,7 +35,7 @@ help:
 	@echo "make run        set up if needed, then: python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml"
 	@echo "make test       set up if needed, then run the default (not slow) tests"
 	@echo "make test-slow  run the slow tests only;  make test-all: all tests"
-	@echo "make bench      run every bench/*.py script in turn"
+	@echo "make bench      run every bench/*.py script in turn (bench/compare.py OTHER: against another checkout)"
 	@echo "make sweep-quick  run and aggregate the quick Vs x B sweep (config/sweep_quick.yaml, ~30 min)"
 	@echo "make setup      create .venv/, install pinned packages, colcon build in .ws/ (idempotent)"
 	@echo "make clean      remove the colcon workspace .ws/;  make distclean: also .venv/"
@@ -87,6 +87,7 @@ bench: setup
 	@shopt -s nullglob; scripts=(bench/*.py); \
 	if [ $${#scripts[@]} -eq 0 ]; then echo "no bench/*.py scripts yet"; exit 0; fi; \
 	status=0; for script in "$${scripts[@]}"; do \
+		[ "$$script" = bench/compare.py ] && continue; \
 		echo "== $$script"; $(ENV) python "$$script" || status=1; \
 	done; exit $$status
 

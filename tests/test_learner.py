@@ -47,6 +47,18 @@ def test_one_update_per_iteration_with_state_changes_none_without():
     assert learner.version == 300, "version counts processed iterations"
 
 
+def test_rule_none_freezes_q_and_draws_nothing():
+    """A frozen policy (update_rule none): Q, its history and the arbitration generator never move."""
+    learner = Learner(S, A, params={"update_rule": "none"}, seed=2)
+    learner.resume_from(np.random.default_rng(8).normal(size=(S, A)), version=0)
+    q0, state0 = learner.q.copy(), learner.rng.bit_generator.state
+    applied = run(learner, 200)
+    assert sum(len(a) for a in applied) == 0, "a frozen learner applies no update"
+    assert np.array_equal(learner.q, q0), "a frozen learner's Q must not change"
+    assert learner.rng.bit_generator.state == state0, "a frozen learner draws nothing"
+    assert learner.version == 200 and len(learner.history) == 0
+
+
 def test_idle_iteration_consumes_no_random_draw():
     learner = Learner(S, A, seed=3)
     before = learner.rng.bit_generator.state

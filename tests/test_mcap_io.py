@@ -412,6 +412,8 @@ def test_files_not_from_this_package_are_refused(tmp_path):
 def test_signal_during_a_write_finishes_the_file_after_that_write(tmp_path):
     path = tmp_path / "run.mcap"
     log = McapLogger(path, finish_at_exit=False)
+    # Ctrl-C's default action, even when the test runner was started with SIGINT ignored (nohup, &)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     restore = install_finish_on_signals(log, [signal.SIGINT])
     try:
         log.write("/t", STRING, cdr(STRING, {"data": "first"}), 1)
@@ -427,6 +429,7 @@ def test_signal_during_a_write_finishes_the_file_after_that_write(tmp_path):
             log.write("/t", STRING, cdr(STRING, {"data": "second"}), 2)
     finally:
         restore()
+        signal.signal(signal.SIGINT, previous)
     assert log.finished
     assert [m.decoded.data for m in read_messages(path)] == ["first", "second"]
     assert recover(path).ok
@@ -434,7 +437,8 @@ def test_signal_during_a_write_finishes_the_file_after_that_write(tmp_path):
 
 # ---------------------------------------------------------------------------- killed writers
 WRITER = textwrap.dedent("""
-    import sys, time
+    import signal, sys, time
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # as in a terminal, even if started ignoring it
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String, Header
     from geometry_msgs.msg import Point

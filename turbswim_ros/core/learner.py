@@ -185,6 +185,8 @@ class Learner:
         self.q = np.full((self.num_states, self.num_actions), self.params.q_initial, dtype=np.float64)
         self.version = 0
         self.history = UpdateHistory()
+        #: the learning parameters a restored learner's checkpoint was written with (else None)
+        self.checkpoint_params: dict[str, Any] | None = None
         self.history.snapshot(0, -1, self.q)
 
     def process(self, changes: StateChanges) -> AppliedUpdates:
@@ -253,15 +255,21 @@ class Learner:
                  **self.history.to_arrays())
 
     @classmethod
-    def restore(cls, path: str | Path) -> "Learner":
-        """A learner that continues exactly where the checkpointed one stopped."""
+    def restore(cls, path: str | Path, params: Mapping[str, Any] | None = None) -> "Learner":
+        """A learner that continues exactly where the checkpointed one stopped.
+
+        ``params``: the learning parameters of the run that continues (e.g. a
+        frozen policy, ``update_rule: none``); ``None``: the checkpoint's own.
+        """
         with np.load(path, allow_pickle=False) as data:
             state = json.loads(str(data["rng_state"]))
             bit_generator = getattr(np.random, state["bit_generator"])()
             bit_generator.state = _from_jsonable(state["state"])
             q = data["q"]
-            learner = cls(q.shape[0], q.shape[1], json.loads(str(data["params"])),
+            saved = json.loads(str(data["params"]))
+            learner = cls(q.shape[0], q.shape[1], saved if params is None else params,
                           rng=np.random.Generator(bit_generator))
+            learner.checkpoint_params = resolve(PARAMETERS, saved, section="learning").as_dict()
             learner.resume_from(q, int(data["version"]))
             if "history_step" in data:
                 learner.history = UpdateHistory.from_arrays(data)

@@ -32,7 +32,7 @@ import numpy as np
 
 from .params import Parameter
 
-UPDATE_RULES: tuple[str, ...] = ("one_random", "all")
+UPDATE_RULES: tuple[str, ...] = ("one_random", "all", "none")
 
 TIE_BREAKS = ("lowest", "random")
 
@@ -44,7 +44,8 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("epsilon", 0.001, "ε_g of the ε-greedy rule: probability of a uniformly random action "
               "among all A (paper's table)", low=0.0, high=1.0),
     Parameter("update_rule", "one_random", "which of an iteration's state changes update Q: "
-              "'one_random' (the paper: one chosen uniformly at random) or 'all'",
+              "'one_random' (the paper: one chosen uniformly at random), 'all', or 'none' (Q frozen: "
+              "the evaluation of a learnt policy)",
               kind="str", choices=UPDATE_RULES),
     Parameter("q_initial", 0.0, "initial value of every Q(s, a) (with tie_break 'lowest', equal "
               "values make the greedy action 0 = T̂, naive)", unit="length"),
@@ -225,13 +226,14 @@ def arbitrate(changes: StateChanges, rng: np.random.Generator, rule: str) -> np.
     paper) returns one index chosen uniformly among them with a single
     ``rng.integers`` draw, and returns nothing without drawing when there is
     no state change (so idle iterations leave the generator untouched);
-    ``'all'`` returns every index in swimmer-id order. A swimmer can change
-    state at most once per iteration; duplicate ids are an error.
+    ``'all'`` returns every index in swimmer-id order; ``'none'`` returns
+    nothing and draws nothing (a frozen Q). A swimmer can change state at
+    most once per iteration; duplicate ids are an error.
     """
     if rule not in UPDATE_RULES:
         raise ValueError(f"unknown update rule {rule!r}: allowed {', '.join(UPDATE_RULES)}")
     count = len(changes)
-    if count == 0:
+    if count == 0 or rule == "none":
         return np.zeros(0, dtype=np.int64)
     order = np.argsort(changes.swimmer_id, kind="stable").astype(np.int64, copy=False)
     if count > 1:

@@ -66,12 +66,20 @@ def learner_for_run(shape: tuple[int, int], learning: Mapping[str, Any], rng: np
         return _from_log(shape, learning, rng, resume, resume_time)
     if resume:
         try:
-            learner = Learner.restore(resume)
+            learner = Learner.restore(resume, params=learning)
+        except ParameterError:
+            raise
         except Exception as exc:          # a damaged, empty or foreign file: say which and why
             raise ParameterError(f"parameter 'resume' = {resume!r} is invalid: not a readable learner "
                                  f"checkpoint ({type(exc).__name__}: {exc})") from None
         _check_shape(resume, learner.q.shape, shape)
-        return ResumedLearner(learner, [f"resumed from checkpoint {resume}: Q version {learner.version}"])
+        notes = [f"resumed from checkpoint {resume}: Q version {learner.version}"]
+        now = learner.params.as_dict()
+        changed = {k: (v, now[k]) for k, v in learner.checkpoint_params.items() if now.get(k) != v}
+        if changed:                       # e.g. a frozen policy: this run's values are used
+            notes.append("learning parameters of this run differ from the checkpoint's: " + ", ".join(
+                f"{k} {old!r} -> {new!r}" for k, (old, new) in changed.items()))
+        return ResumedLearner(learner, notes)
     return ResumedLearner(Learner(shape[0], shape[1], learning, rng=rng))
 
 

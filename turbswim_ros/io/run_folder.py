@@ -3,7 +3,8 @@
 A run folder is what a user keeps from a run of the in-process engine (and,
 with the MCAP log beside it, of the node graph): ``params.yaml`` (every
 resolved parameter, so the run can be repeated), ``arrivals.csv``,
-``q_history.npz``, ``flow_diagnostics.csv`` and ``summary.json``/``summary.md``.
+``q_history.npz``, ``flow_diagnostics.csv``, ``learner_checkpoint.npz`` (the
+policy, for ``resume`` and ``evaluate``) and ``summary.json``/``summary.md``.
 """
 
 from __future__ import annotations
@@ -68,10 +69,13 @@ def write_run_outputs(folder: Path, arrivals: Any, learner: Any,
 
 
 def write_engine_run(folder: Path, engine: Any) -> None:
-    """``params.yaml`` and the plain-array outputs of an in-process engine run (beside its log)."""
+    """``params.yaml``, the plain-array outputs and the learner checkpoint of an in-process
+    engine run (beside its log), as the graph's learner writes them."""
+    from .checkpoint import save_checkpoint
     from .engine_log import REFERENCE_NODE, resolved_parameters
 
     resolved = {section: values for section, values in resolved_parameters(engine).items()
                 if section != REFERENCE_NODE}
     write_params(folder, resolved)
     write_run_outputs(folder, engine.arrivals, engine.learner, engine.flow_diagnostics)
+    save_checkpoint(engine.learner, folder)
