@@ -15,7 +15,7 @@ sweep:
   name: paper
   output: runs/sweeps
   runner: engine
-  processes: 2
+  processes: 0                # one Dask worker process per core (--processes N overrides)
   swim_speed_ratios: [0.5, 1.0, 1.5, 2.0]
   reorientation_ratios: [0.25, 0.5, 2.0]
   seeds: [1, 2, 3]

@@ -1,5 +1,5 @@
 # Quick reproduction of the paper's figure ⟨T⟩/τ_Ω against Ṽ_s (smart vs naive),
-# about 30 minutes on this 2-core machine with 2 processes (longer when it is
+# about 30 minutes on this 2-core machine with 2 worker processes (longer when it is
 # shared). 3 Ṽ_s × 2 B̃ × 3 seeds = 18 points of 350 τ_Ω each.
 #
 #   python -m turbswim_ros.cli.sweep run config/sweep_quick.yaml
@@ -22,7 +22,7 @@ sweep:
   name: quick
   output: runs/sweeps
   runner: engine
-  processes: 2
+  processes: 0                # one Dask worker process per core (--processes N overrides)
   swim_speed_ratios: [0.5, 1.0, 2.0]
   reorientation_ratios: [0.5, 2.0]
   seeds: [1, 2, 3]

@@ -1,11 +1,13 @@
 """Start the turbswim_ros node graph with ``ros2 launch`` (a full ROS 2 install with launch_ros).
 
     ros2 launch turbswim_ros graph2d.launch.py [num_shards:=2] [controller:=external]
-        [params_file:=/path/to/params.yaml] [output_dir:=runs/graph2d]
+        [external_controller:=naive_controller] [params_file:=/path/to/params.yaml]
+        [output_dir:=runs/graph2d]
 
 The same processes as ``python -m turbswim_ros.cli.launch_graph`` (which also
 works without ``ros2``): ``flow_solver``, ``swimmer_0`` … ``swimmer_{N-1}``,
-``learner`` and, with ``controller:=external``, ``naive_controller``; every
+``learner`` and, only with ``external_controller:=naive_controller``, the example
+controller (with ``controller:=external`` the shards otherwise wait for yours); every
 node reads ``params_file`` (default: this package's ``config/graph2d.yaml``).
 The launch ends when every node has exited: at the end of the run each node
 exits by itself (status 0). If a node fails (non-zero status, e.g. 2 for an
@@ -33,6 +35,7 @@ def _graph(context, *args, **kwargs):
     num_shards = int(LaunchConfiguration("num_shards").perform(context))
     controller = LaunchConfiguration("controller").perform(context)
     output_dir = LaunchConfiguration("output_dir").perform(context)
+    external_controller = LaunchConfiguration("external_controller").perform(context)
     common = {"num_shards": num_shards}
     if controller:
         common["swimmers.controller"] = controller
@@ -45,8 +48,8 @@ def _graph(context, *args, **kwargs):
     nodes += [node("swimmer", f"swimmer_{k}", shard_id=k) for k in range(num_shards)]
     learner = node("learner", "learner", **({"output_dir": output_dir} if output_dir else {}))
     nodes.append(learner)
-    if controller == "external":
-        nodes.append(node("naive_controller", "naive_controller"))
+    if external_controller:
+        nodes.append(node(external_controller, external_controller))
     watched = list(nodes)
     nodes += [RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_stop_on_failure)) for n in watched]
     return nodes
@@ -70,6 +73,9 @@ def generate_launch_description():
         DeclareLaunchArgument("num_shards", default_value="2", description="number of swimmer shards"),
         DeclareLaunchArgument("controller", default_value="",
                               description="override swimmers.controller (adversarial_q, naive, external)"),
+        DeclareLaunchArgument("external_controller", default_value="",
+                              description="with controller:=external, also start this example "
+                              "controller (naive_controller); default: none, you run your own"),
         DeclareLaunchArgument("output_dir", default_value="",
                               description="run folder of the learner (default: run.output/run.name)"),
         OpaqueFunction(function=_graph),

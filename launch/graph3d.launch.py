@@ -1,6 +1,7 @@
 """The 3D graph: ``graph2d.launch.py`` with this package's ``config/graph3d.yaml``.
 
     ros2 launch turbswim_ros graph3d.launch.py [num_shards:=2] [controller:=external]
+        [external_controller:=naive_controller]
 """
 
 import os
@@ -17,7 +18,7 @@ PACKAGE = "turbswim_ros"
 def generate_launch_description():
     share = get_package_share_directory(PACKAGE)
     arguments = {"params_file": os.path.join(share, "config", "graph3d.yaml"), "num_shards": "2",
-                 "controller": "", "output_dir": ""}
+                 "controller": "", "external_controller": "", "output_dir": ""}
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=value) for name, value in arguments.items()]
         + [IncludeLaunchDescription(

@@ -16,7 +16,10 @@ uint32 shard_id
 uint64[] swimmer_id
 
 # Preferred swimming direction o-hat the swimmer reorients toward, unit vectors [1]
-# (count * dimension, row-major). Ignored for rows where `action` >= 0.
+# (count * dimension, row-major). Ignored for rows where `action` >= 0; may be
+# empty when every row has an action >= 0. The transition a swimmer reports
+# records the action in force when it entered its state (for a direction: the
+# nearest discrete action, largest o-hat . o-hat_a).
 float64[] control_direction
 
 # Discrete action index a of the state space, or -1 where a direction

@@ -23,5 +23,14 @@ uint64 state_changes
 # Arrivals reported so far (entries of Arrivals messages).
 uint64 arrivals
 
-# Messages that arrived too late or out of order and were dropped.
+# Messages from outside that the shard refused (unreadable, stale, future, duplicate, malformed).
 uint64 dropped_messages
+
+# The same messages per topic and reason, as parallel arrays sorted by topic then reason
+# (the counts add up to dropped_messages).
+# Topic of each row of refused messages.
+string[] rejected_topic
+# Why they were refused (one of turbswim_ros/nodes/input_checks.py REASONS).
+string[] rejected_reason
+# How many messages of that topic were refused for that reason [messages].
+uint64[] rejected_count

@@ -4,14 +4,16 @@ Production runs one fused pass per population (:func:`turbswim_ros.core.swimmers
 The tests check its parts one by one with the functions here:
 
 - over the same per-swimmer steps as the fused kernel (so they test the code
-  that runs): :func:`advance_orientation`, one Strang step
-  (``swimmers.orientation_start`` + ``swimmers.orientation_step``), and
-  :func:`advance_positions`, AB2 on a given velocity (``swimmers.position_step``
-  without the swimming term);
+  that runs): :func:`advance_orientation`, one Strang step with ω and ô
+  frozen (``swimmers.orientation_start`` + ``swimmers.orientation_step``),
+  and :func:`advance_positions`, AB2 on a given velocity
+  (``swimmers.extrapolate`` to mid-step + ``swimmers.position_step`` without
+  the swimming term);
 - independent numpy references (a check of the production form):
-  :func:`rotate` and :func:`align`, the two exact flows in vector form, which
-  the 2D half-angle step must compose to; :func:`instant_alignment` and
-  :func:`swimmer_velocity`, the pieces of an unfused step.
+  :func:`midpoint_fields`, the mid-step ω and ô the fused kernel freezes over
+  a step; :func:`rotate` and :func:`align`, the two exact flows in vector
+  form, which the 2D half-angle step must compose to; :func:`instant_alignment`
+  and :func:`swimmer_velocity`, the pieces of an unfused step.
 """
 
 from __future__ import annotations
@@ -34,8 +36,11 @@ def _positions_kernel(x, v, v_previous, history, dt, previous_dt, length, dims):
     half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
     no_swimming = np.zeros_like(x)
     for i in range(x.shape[0]):
-        swimmers.position_step(x, v, v_previous, no_swimming, i, dt, 0.0, ab2 and history[i],
-                               half_ratio, length, dims)
+        h = ab2 and history[i]
+        u = (swimmers.extrapolate(v[i, 0], v_previous[i, 0], h, half_ratio),
+             swimmers.extrapolate(v[i, 1], v_previous[i, 1], h, half_ratio),
+             swimmers.extrapolate(v[i, 2], v_previous[i, 2], h, half_ratio) if len(dims) == 3 else 0.0)
+        swimmers.position_step(x, no_swimming, i, u, dt, 0.0, length, dims)
 
 
 def advance_positions(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
@@ -87,8 +92,12 @@ def _orientation_inputs(direction, vorticity=None, control_direction=None, reori
 def _orientation_kernel(p, o, w, dt, b, dims):
     for i in range(p.shape[0]):
         q = swimmers.alignment_factor(0.5 * dt, b[i])
-        state = swimmers.orientation_start(p, o, w, i, dt, q, dims)
-        swimmers.orientation_step(p, o, w, i, state, q, dims)
+        if len(dims) == 2:
+            wi, oi = (w[i, 0], 0.0, 0.0), (o[i, 0], o[i, 1], 0.0)
+        else:
+            wi, oi = (w[i, 0], w[i, 1], w[i, 2]), (o[i, 0], o[i, 1], o[i, 2])
+        state = swimmers.orientation_start(p, i, wi, oi, dt, q, dims)
+        swimmers.orientation_step(p, i, wi, oi, state, q, dims)
 
 
 def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
@@ -104,6 +113,25 @@ def advance_orientation(direction: np.ndarray, control_direction: np.ndarray,
     p, w, o, b = _orientation_inputs(direction, vorticity, control_direction, reorientation_time)
     _orientation_kernel(p, o, w, float(dt), b, dimension_tag(p.shape[1]))
     return p
+
+
+def midpoint_fields(vorticity: np.ndarray, previous_vorticity: np.ndarray, control: np.ndarray,
+                    previous_control: np.ndarray, has_history: np.ndarray, dt: float,
+                    previous_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """ω and ô at mid-step, as the fused kernel freezes them over a step (numpy, independent form).
+
+    ``f + (r/2)(f − f_prev)`` with ``r = dt/previous_dt`` where the swimmer
+    has history (and ``previous_dt > 0``); ô renormalised, and held where it
+    turned by 60° or more (``ô·ô_prev < swimmers.CONTROL_CONTINUITY``) or has
+    no history.
+    """
+    w, o = np.asarray(vorticity, dtype=np.float64), np.asarray(control, dtype=np.float64)
+    history = np.asarray(has_history, dtype=bool) & (previous_dt > 0.0)
+    h = 0.5 * dt / previous_dt if previous_dt > 0.0 else 0.0
+    w_mid = np.where(history[:, None], w + h * (w - previous_vorticity), w)
+    continuous = history & (_dot(o, previous_control) >= swimmers.CONTROL_CONTINUITY)
+    o_mid = np.where(continuous[:, None], _unit_rows(o + h * (o - previous_control)), o)
+    return w_mid, o_mid
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -23,8 +23,9 @@ import yaml
 from scipy import stats
 
 from turbswim_ros.core.engine import Engine
+from turbswim_ros.core.statistics import t_interval
 from turbswim_ros.core.evaluation import (FROZEN_LEARNING, PolicyEvaluation, SeedOutcome, frozen_config,
-                                          frozen_overrides, t_interval)
+                                          frozen_overrides)
 from turbswim_ros.core.statistics import ArrivalLog
 
 CONFIG = {"run": {"seed": 1, "duration": 1000.0}, "flow": {"dimension": 2, "n": 16},

@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -326,6 +325,7 @@ def test_results_do_not_depend_on_the_number_of_shards(run_built, ros_built, tmp
 
 def test_external_naive_controller_reproduces_internal_naive_bitwise(run_built, ros_built, tmp_path):
     folder = run_graph(run_built, tmp_path, "external", "--shards", "2", "--controller", "external",
+                       "--external-controller", "naive_controller",
                        graph={"swimmer_states_interval": INTERVAL})
     got, info = extract(run_built, tmp_path, folder)
     steps = [int(s) for s in got["state_steps"]]

@@ -45,7 +45,7 @@ BAD_PARAMETERS = [
     ("flow_solver", {"flow": {"n": 33}}, [], "flow.n", "even integer in [8, 2048]"),
     ("learner", {"learning": {"epsilon": 1.5}}, [], "learning.epsilon", "[0, 1]"),
     ("swimmer", {"swimmers": {"controller": "telepathy"}}, [], "swimmers.controller",
-     "'adversarial_q', 'naive', 'external'"),
+     "'adversarial_q', 'naive', 'surfing', 'external'"),
     ("swimmer", {}, ["-p", "shard_id:=5"], "shard_id", "[0, 1]"),
 ]
 
@@ -92,6 +92,20 @@ def _spin_until(executor, predicate, timeout: float, what: str) -> None:
         if time.monotonic() > deadline:
             pytest.fail(f"timed out after {timeout:g} s waiting for {what}", pytrace=False)
         executor.spin_once(timeout_sec=0.05)
+
+
+def inject_while_running(executor, process, clocks: list, publishers: dict, receivers: dict,
+                         after_step: int, send, what: str) -> None:
+    """Once the graph is past ``after_step`` and every receiver matched its publisher, ``send()``;
+    then wait for the graph to finish (failing with its output if it ended too early)."""
+    _spin_until(executor, lambda: len(clocks) > after_step or process.poll() is not None, 120,
+                f"the graph to pass step {after_step}")
+    assert process.poll() is None, f"the graph ended before the {what}:\n" + process.stdout.read()
+    _spin_until(executor, lambda: all(publishers[t].get_subscription_count() >= k
+                                      for t, k in receivers.items()),
+                30, f"the graph's subscriptions to match the {what}")
+    send()
+    _spin_until(executor, lambda: process.poll() is not None, 120, "the graph to finish")
 
 
 def _doubles(values) -> array.array:
@@ -192,17 +206,12 @@ def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_co
     receivers = {topics.SAMPLE_REQUESTS: 1, topics.flow_samples(0): 1, topics.Q_MATRIX: 2,
                  topics.STATE_CHANGES: 1, topics.ARRIVALS: 1}
     process = spawn_built(launch_command(config, tmp_path / "runs", "injected", "--shards", "2"))
-    try:
-        # inject once every receiver is connected and step 0 is well past (so "stale" is stale)
-        _spin_until(executor, lambda: len(clocks) >= 10 or process.poll() is not None, 120,
-                    "the graph to pass step 10")
-        assert process.poll() is None, "the graph ended before the injection:\n" + process.stdout.read()
-        _spin_until(executor, lambda: all(publishers[t].get_subscription_count() >= k
-                                          for t, k in receivers.items()),
-                    30, "the graph's subscriptions to match the injector")
+    def send() -> None:
         for topic, msg, _ in bad:
             publishers[topic].publish(msg)
-        _spin_until(executor, lambda: process.poll() is not None, 120, "the graph to finish")
+    try:
+        # inject once every receiver is connected and step 0 is well past (so "stale" is stale)
+        inject_while_running(executor, process, clocks, publishers, receivers, 9, send, "injection")
     finally:
         executor.shutdown()
         node.destroy_node()

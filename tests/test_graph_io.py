@@ -116,7 +116,7 @@ SAMPLES = dict(step=STEP, time=0.08, dt=0.02, shard_id=1, dimension=2, num_field
 
 
 def samples(msg):
-    return samples_from_message(msg, shard_id=1, step=STEP, count=int(COUNTS[1]), num_fields=3)
+    return samples_from_message(msg, shard_id=1, step=STEP, count=int(COUNTS[1]), num_fields=3, dim=2)
 
 
 def test_flow_samples_come_back_as_sent(msgs):

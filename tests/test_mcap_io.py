@@ -435,6 +435,24 @@ def test_signal_during_a_write_finishes_the_file_after_that_write(tmp_path):
     assert recover(path).ok
 
 
+def test_an_ignored_signal_stays_ignored_and_the_log_open(tmp_path):
+    """Under nohup or in a background job SIGINT is ignored: it must neither stop the program nor
+    close its log (messages written afterwards would be dropped)."""
+    log = McapLogger(tmp_path / "run.mcap", finish_at_exit=False)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        restore = install_finish_on_signals(log, [signal.SIGINT])
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        signal.raise_signal(signal.SIGINT)
+        log.write("/t", STRING, cdr(STRING, {"data": "after"}), 1)
+        assert not log.finished, "an ignored SIGINT must not finish the log"
+        restore()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    log.finish()
+    assert [m.decoded.data for m in read_messages(tmp_path / "run.mcap")] == ["after"]
+
+
 # ---------------------------------------------------------------------------- killed writers
 WRITER = textwrap.dedent("""
     import signal, sys, time

@@ -11,7 +11,8 @@ smart and 1,000 naive swimmers, 200 τ_Ω of training with ε_g = 0.01 and every
 state change updating Q (``update_rule: all``: the variants of
 ``docs/reproduction.md`` that learn reliably within a short training; the
 literal reading needs far longer runs), evaluation over 100 τ_Ω per seed.
-Measured here: smart ⟨T⟩ ≈ 21 τ_Ω against naive ≈ 45 τ_Ω at the end of training.
+Measured here: frozen smart ⟨T⟩ ≈ 20.6 τ_Ω against naive ≈ 49 τ_Ω, ratio 0.42
+[0.34, 0.50] over the three seeds (``docs/evaluation.md``).
 """
 
 from __future__ import annotations

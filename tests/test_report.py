@@ -285,3 +285,43 @@ def test_help_and_bad_arguments(capsys):
         with pytest.raises(SystemExit) as refused:
             report_main(bad)
         assert refused.value.code == 2, f"invalid arguments {bad} exit with status 2"
+
+
+def test_summary_carries_censoring_aware_estimators_of_the_engine_trips(recorded, report):
+    """KM, restricted-mean and rate-based ⟨T⟩ of summary.json = :mod:`core.survival` on the engine's own
+    arrivals (to the log's integer-ns times), with every swimmer still in flight at the end censored (one trip per swimmer)."""
+    from turbswim_ros.core import survival
+
+    engine, summary = recorded["engine"], report["summary"]
+    est, tau = summary["estimators"], engine.tau_omega
+    t_start, end = summary["steady_state_from"], engine.flow.time
+    assert summary["end_time"] == pytest.approx(end, abs=1e-9), "trips are censored at t_N, the log's end"
+    log, N = engine.arrivals, 200
+    for name, code in (("smart", MASTER), ("naive", NAIVE)):
+        mask = log.population == code
+        all_trips = survival.fleet_trips(log.swimmer_id[mask], log.release_time[mask], log.arrival_time[mask],
+                                         N, engine.start_time, end)
+        assert (~all_trips.observed).sum() == N, "one censored trip per swimmer"
+        trips = all_trips.started_in(t_start)
+        row = est[name]
+        assert row["censoring"]["censored"] == int((~trips.observed).sum()) > 0
+        km, _ = survival.km_mean(trips)
+        assert row["kaplan_meier"]["value_over_tau"] == pytest.approx(km.value / tau, rel=1e-8)
+        assert row["kaplan_meier"]["interval_over_tau"] == pytest.approx([km.low / tau, km.high / tau], rel=1e-8)
+        h = est["restricted_horizon_tau_omega"][name] * tau
+        assert row["restricted_mean"]["value_over_tau"] == pytest.approx(
+            survival.restricted_mean(trips, h).value / tau, rel=1e-8)
+        late = mask & (log.arrival_time >= t_start)
+        delay = row["censoring"]["restart_delay"]
+        assert delay == pytest.approx(engine.flow.cfl_dt(), rel=0.5), "δ = one time step"
+        assert row["rate_based"]["value_over_tau"] == pytest.approx(
+            (N * (end - t_start) / late.sum() - delay) / tau, rel=1e-8), "Little's law N Δ / A − δ"
+        assert row["window_mean"]["value_over_tau"] == pytest.approx(summary[name]["mean_T_over_tau"], rel=1e-14)
+    ratio = est["ratios"]["kaplan_meier"]
+    assert ratio["value"] == pytest.approx(est["smart"]["kaplan_meier"]["value_over_tau"]
+                                           / est["naive"]["kaplan_meier"]["value_over_tau"], rel=1e-8)
+    assert ratio["interval"][0] < ratio["value"] < ratio["interval"][1]
+    assert est["block_bootstrap"]["blocks"] < 5 and "delta method" in ratio["interval_method"], \
+        "a window shorter than 5 blocks of 10 τ_Ω has no block bootstrap"
+    markdown = (report["out"] / "summary.md").read_text(encoding="utf-8")
+    assert "window mean, censored trips excluded" in markdown and "Kaplan–Meier" in markdown

@@ -83,6 +83,10 @@ def test_slave_restarts_from_master_at_each_state_change():
         assert np.array_equal(shard.slave.position[changed], shard.master.position[changed]), (
             "slave position must be re-initialised to the master's at a state change")
         assert np.array_equal(shard.slave.direction[changed], shard.master.direction[changed])
+        assert np.array_equal(shard.slave.previous_sample[changed], shard.master.previous_sample[changed]) \
+            and np.array_equal(shard.slave.has_history[changed], shard.master.has_history[changed]), (
+                "the slave continues the master's path: it takes the master's previous sample "
+                "(the history of the multistep step)")
         shard.advance(dt)
 
 
@@ -116,6 +120,11 @@ def test_released_swimmer_starts_at_release_distance_from_a_new_target():
         shard.advance(dt)
     moved = np.any(shard.naive.target != old_target, axis=1)
     assert moved.any(), "an arrived naive swimmer must get a new target"
+    assert not shard.naive.has_history[moved].any() and not shard.naive.previous_sample[moved].any(), (
+        "a released swimmer has no history: its first step is the first-order start")
+    shard.advance(dt)
+    assert not shard.naive.has_history[moved].any(), (
+        "a swimmer released at this iteration sits still and takes no history from its old position")
     d = np.linalg.norm(((shard.naive.position - shard.naive.target + L / 2) % L) - L / 2, axis=1)
     assert np.allclose(d[moved], L / 3, rtol=0, atol=1e-12), "release must be at distance L/3 (minimum image)"
 
@@ -128,7 +137,8 @@ def test_external_naive_directions_reproduce_the_internal_naive_controller():
         internal.sense(cellular_samples(internal.sample_positions()), step, step * dt, dt, None)
         obs = external.sense(cellular_samples(external.sample_positions()), step, step * dt, dt,
                              None).observation
-        external.set_control_directions(obs.target_direction)
+        rows = np.arange(external.num_local)
+        external.apply_control(rows, np.full(rows.size, -1), obs.target_direction)
         internal.advance(dt)
         external.advance(dt)
     for pop_i, pop_e in zip(internal.populations, external.populations):

@@ -215,9 +215,47 @@ def test_error_bars_are_the_standard_error_over_seeds(tmp_path):
     assert seed_statistics([1.0, float("nan"), 3.0])["n"] == 2, "seeds without arrivals are left out"
 
 
+def _with_estimators(folder: Path, km: tuple[float, float], ratio_interval: tuple[float, float], how: str) -> None:
+    """Add a summary's censoring-aware ``estimators`` (Kaplan–Meier smart, naive; its ratio interval)."""
+    summary = json.loads((folder / "summary.json").read_text())
+    entry = {name: {"kaplan_meier": {"value_over_tau": v, "interval_over_tau": [0.9 * v, 1.1 * v]},
+                    "rate_based": {"value_over_tau": 1.1 * v}} for name, v in zip(("smart", "naive"), km)}
+    summary["estimators"] = {**entry, "ratios": {
+        "kaplan_meier": {"value": km[0] / km[1], "interval": list(ratio_interval), "interval_method": how},
+        "rate_based": {"value": km[0] / km[1]}}}
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def test_verdicts_rest_on_the_kaplan_meier_ratio_and_never_on_one_run_iid_interval(tmp_path):
+    """Law: one seed gives a verdict only from its block bootstrap; seeds from the t-interval over seeds."""
+    points = tmp_path / "one" / "points"
+    _hand_made_point(points, 1, 10.0, 0.1, 20.0, 0.1)             # window-mean intervals far apart
+    (row,) = group_points([read_point(points / "Vs1.00_B0.50_seed1")])
+    assert row.verdict == "1 seed: no verdict", "a single run's i.i.d. interval must not give a verdict"
+    _with_estimators(points / "Vs1.00_B0.50_seed1", (12.0, 24.0), (0.40, 0.60), "delta method")
+    (row,) = group_points([read_point(points / "Vs1.00_B0.50_seed1")])
+    assert row.verdict == "1 seed: no verdict" and row.ratio_km == pytest.approx(0.5)
+    _with_estimators(points / "Vs1.00_B0.50_seed1", (12.0, 24.0), (0.40, 0.60), "block bootstrap (10 blocks)")
+    (row,) = group_points([read_point(points / "Vs1.00_B0.50_seed1")])
+    assert row.verdict == "smart faster (1 seed, block bootstrap)"
+    points = tmp_path / "three" / "points"
+    km = {1: (10.0, 10.0), 2: (12.0, 10.0), 3: (8.0, 10.0)}        # KM ratios 1.0, 1.2, 0.8
+    for seed in km:
+        _hand_made_point(points, seed, 10.0, 1.0, 20.0, 1.0)       # window-mean ratio 0.5 each
+        _with_estimators(points / f"Vs1.00_B0.50_seed{seed}", km[seed], (0.0, 2.0), "block bootstrap")
+    result = aggregate(tmp_path / "three", figures=False)
+    (g,) = result.groups
+    assert g.ratio == pytest.approx(0.5) and g.ratio_km == pytest.approx(1.0)
+    assert g.smart_km_T == pytest.approx(10.0) and g.smart_km_T_se == pytest.approx(2.0 / math.sqrt(3.0))
+    assert g.verdict == "not resolved" and g.verdict_basis.startswith("Kaplan–Meier ratio, t over 3 seeds"), \
+        "the verdict follows the censoring-aware ratio, not the biased window mean"
+    table = result.files["table_md"].read_text()
+    assert "window mean" in table and "Kaplan–Meier" in table and "| 1.000 |" in table
+
+
 def test_sweep_file_is_validated_with_parameter_names(tmp_path):
     data = tiny_data(tmp_path)
-    for key, bad in (("runner", "docker"), ("processes", 0), ("seeds", [1.5]), ("n", 33),
+    for key, bad in (("runner", "docker"), ("processes", -1), ("seeds", [1.5]), ("n", 33),
                      ("swim_speed_ratios", [1.0, 1.0]), ("typo_key", 1)):
         broken = yaml.safe_load(yaml.safe_dump(data))
         broken["sweep"][key] = bad
@@ -294,9 +332,10 @@ def test_a_second_runner_on_the_same_sweep_is_refused(tmp_path):
 
 
 def test_points_stop_when_the_runner_is_killed(tmp_path):
-    """SIGKILL of `sweep run` forwards nothing; its point processes must still stop, without a marker.
+    """SIGKILL of `sweep run` forwards nothing; its Dask workers and point processes must still stop.
 
-    Law: no point outlives its runner (each asks for SIGINT on the runner's death).
+    Law: no point outlives its runner (the embedded cluster's workers exit with the runner,
+    each point asks for SIGINT on its worker's death), and an interrupted point has no marker.
     """
     data = tiny_data(tmp_path, seeds=[1], swim_speed_ratios=[1.0], reorientation_ratios=[0.5],
                      training_tau=5000.0, processes=1)
@@ -309,7 +348,9 @@ def test_points_stop_when_the_runner_is_killed(tmp_path):
     workers: list[int] = []
     while time.monotonic() < deadline and not workers and process.poll() is None:
         time.sleep(0.2)
-        workers = [pid for pid in children(process.pid) if " point " in command_line(pid)]
+        tree = children(process.pid)                      # Dask workers, then their point processes
+        tree += [pid for worker in tree for pid in children(worker)]
+        workers = tree if any(" point " in command_line(pid) for pid in tree) else []
     assert workers, "no point process started:\n" + (tmp_path / "run.log").read_text()
     time.sleep(2.0)                                       # the point is computing
     left = kill_and_list_survivors(process, workers)

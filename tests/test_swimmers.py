@@ -1,5 +1,7 @@
 """Swimmer equations (3)–(4): AB2 positions, Strang-split orientation, release and arrival.
 
+The convergence order of the whole step in non-uniform flows is in ``test_swimmer_order.py``.
+
 The parts of the fused production step are checked one by one through
 ``swimmer_reference`` (a test helper over the same per-swimmer steps, plus
 numpy references of the exact flows); the fused step itself at the end.
@@ -288,16 +290,22 @@ def test_orientation_step_does_not_depend_on_the_batch(dim):
 # -- fused population step (the shard's scheme) -------------------------------------------------
 def _population(rng, count, dim):
     n_omega = 1 if dim == 2 else 3
+    control = _random_units(rng, count, dim)
+    # The previous ô: mostly a small turn away (extrapolated), some a new action (held).
+    previous_control = geometry.unit(control + rng.normal(0, 0.05, (count, dim)))
+    jumped = rng.random(count) < 0.2
+    previous_control[jumped] = -control[jumped]
+    previous = np.hstack([rng.normal(size=(count, dim)), rng.normal(0, 2.0, (count, n_omega)),
+                          previous_control])
     return dict(position=rng.uniform(0, L, (count, dim)), direction=_random_units(rng, count, dim),
-                previous_velocity=rng.normal(size=(count, dim)), has_history=rng.random(count) < 0.7,
+                previous_sample=previous, has_history=rng.random(count) < 0.7,
                 frozen=rng.random(count) < 0.1, velocity=rng.normal(size=(count, dim)),
-                vorticity=rng.normal(0, 2.0, (count, n_omega)),
-                control_direction=_random_units(rng, count, dim))
+                vorticity=rng.normal(0, 2.0, (count, n_omega)), control_direction=control)
 
 
 def _advance_copy(pop, rows, dt, previous_dt, swim_speed, b):
     state = {k: np.ascontiguousarray(v[rows]).copy() for k, v in pop.items()}
-    swimmers.advance_population(state["position"], state["direction"], state["previous_velocity"],
+    swimmers.advance_population(state["position"], state["direction"], state["previous_sample"],
                                 state["has_history"], state["frozen"], state["velocity"],
                                 state["vorticity"], state["control_direction"], dt, previous_dt,
                                 swim_speed, b, L)
@@ -312,38 +320,78 @@ def test_population_step_does_not_depend_on_the_batch(dim):
     full = _advance_copy(pop, slice(None), 0.02, 0.017, 1.3, 0.4)
     for a, z in [(0, 1), (3, 10), (17, 600), (600, count)]:
         part = _advance_copy(pop, slice(a, z), 0.02, 0.017, 1.3, 0.4)
-        for name in ("position", "direction", "previous_velocity", "has_history", "frozen"):
+        for name in ("position", "direction", "previous_sample", "has_history", "frozen"):
             assert np.array_equal(part[name], full[name][a:z]), (
                 f"{name} of rows {a}:{z} after the population step depends on the batch")
 
 
+def _previous_fields(pop, dim):
+    n_omega = 1 if dim == 2 else 3
+    previous = pop["previous_sample"]
+    return previous[:, :dim], previous[:, dim:dim + n_omega], previous[:, dim + n_omega:]
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_population_step_is_the_shard_scheme(dim):
-    """Midpoint swimming with p̂(t+dt/2) from a Strang half step, AB2 (Euler without history) on u."""
+    """ω, ô, u extrapolated to mid-step; two Strang half steps with them; AB2 u + V_s dt p̂(t+dt/2)."""
     rng = np.random.default_rng(11)
     count, dt, previous_dt, vs, b = 500, 0.02, 0.015, 0.8, 0.3
     pop = _population(rng, count, dim)
     got = _advance_copy(pop, slice(None), dt, previous_dt, vs, b)
-    half = reference.advance_orientation(pop["direction"], pop["control_direction"], pop["vorticity"],
-                                        0.5 * dt, b)
-    end = reference.advance_orientation(half, pop["control_direction"], pop["vorticity"], 0.5 * dt, b)
-    advected = reference.advance_positions(pop["position"], pop["velocity"], pop["previous_velocity"],
+    previous_u, previous_w, previous_o = _previous_fields(pop, dim)
+    w_mid, o_mid = reference.midpoint_fields(pop["vorticity"], previous_w, pop["control_direction"],
+                                             previous_o, pop["has_history"], dt, previous_dt)
+    half = reference.advance_orientation(pop["direction"], o_mid, w_mid, 0.5 * dt, b)
+    end = reference.advance_orientation(half, o_mid, w_mid, 0.5 * dt, b)
+    advected = reference.advance_positions(pop["position"], pop["velocity"], previous_u,
                                           pop["has_history"], dt, previous_dt, L)
     position = geometry.wrap(advected + vs * dt * half, L)
     moving = ~pop["frozen"]
     np.testing.assert_allclose(got["direction"][moving], end[moving], rtol=0, atol=1e-14,
-                               err_msg="p̂(t+dt) must be two Strang half steps of eq. (4)")
+                               err_msg="p̂(t+dt) must be two Strang half steps of eq. (4) with the "
+                                       "mid-step ω and ô")
     np.testing.assert_allclose(geometry.minimum_image(got["position"] - position, L)[moving], 0.0,
                                atol=1e-13, err_msg="X(t+dt) = AB2 on u + V_s dt p̂(t+dt/2), wrapped")
     assert np.array_equal(got["position"][~moving], pop["position"][~moving]) and \
-        np.array_equal(got["direction"][~moving], pop["direction"][~moving]), \
-        "a swimmer released at this iteration (frozen) must not move"
+        np.array_equal(got["direction"][~moving], pop["direction"][~moving]) and \
+        np.array_equal(got["previous_sample"][~moving], pop["previous_sample"][~moving]), \
+        "a swimmer released at this iteration (frozen) must not move, nor take a history"
     assert not got["frozen"].any(), "the frozen flags are cleared by the step"
-    assert np.array_equal(got["previous_velocity"][moving], pop["velocity"][moving]) and \
-        got["has_history"][moving].all(), "the sampled u becomes the history of the next AB2 step"
+    sample = np.hstack([pop["velocity"], pop["vorticity"], pop["control_direction"]])
+    assert np.array_equal(got["previous_sample"][moving], sample[moving]) and \
+        got["has_history"][moving].all(), "u, ω and ô of this step become the history of the next"
     zero_b = _advance_copy(pop, slice(None), dt, previous_dt, vs, 0.0)
-    assert np.array_equal(zero_b["direction"][moving], pop["control_direction"][moving]), \
-        "B = 0 swims exactly along ô"
+    np.testing.assert_allclose(zero_b["direction"][moving], o_mid[moving], rtol=0, atol=1e-15,
+                               err_msg="B = 0 swims exactly along the mid-step ô")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_control_is_held_across_a_new_action_and_without_history(dim):
+    """ô jumps by ≥ 90° at a change of action: that step holds ô_n (as does a step without history)."""
+    rng = np.random.default_rng(13)
+    count, dt, previous_dt = 300, 0.02, 0.02
+    pop = _population(rng, count, dim)
+    pop["frozen"][:] = False
+    pop["has_history"][:] = True
+    turned = np.linspace(0.0, np.pi, count)  # the angle from ô_{n−1} to ô_n, 0 to 180°
+    o = pop["control_direction"]
+    if dim == 2:
+        previous_o = np.stack([np.cos(turned) * o[:, 0] + np.sin(turned) * o[:, 1],
+                               -np.sin(turned) * o[:, 0] + np.cos(turned) * o[:, 1]], axis=1)
+    else:
+        side = geometry.unit(np.cross(o, rng.normal(size=(count, 3))))
+        previous_o = np.cos(turned)[:, None] * o + np.sin(turned)[:, None] * side
+    pop["previous_sample"][:, -dim:] = previous_o
+    got = _advance_copy(pop, slice(None), dt, previous_dt, 0.0, 0.0)  # B = 0: p̂ = the ô used
+    held = np.cos(turned) < swimmers.CONTROL_CONTINUITY
+    assert np.array_equal(got["direction"][held], o[held]), "ô turned by ≥ 60°: the step holds ô_n"
+    extrapolated = geometry.unit(o + 0.5 * (o - previous_o))
+    np.testing.assert_allclose(got["direction"][~held][1:], extrapolated[~held][1:], rtol=0, atol=1e-15,
+                               err_msg="ô turned by < 60°: the step uses ô extrapolated to mid-step")
+    assert np.array_equal(got["direction"][0], o[0]), "an unchanged ô is used bit for bit"
+    pop["has_history"][:] = False
+    fresh = _advance_copy(pop, slice(None), dt, previous_dt, 0.0, 0.0)
+    assert np.array_equal(fresh["direction"], o), "without history (a fresh release) ô_n is held"
 
 
 def test_half_angle_orientation_is_the_composition_of_the_exact_flows_2d():

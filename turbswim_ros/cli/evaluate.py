@@ -34,7 +34,10 @@ from ..core.run_file import load_run_file
 from ..core.states import state_space
 from ..io.checkpoint import learner_for_run
 
-ESTIMATOR = "window mean over every arrival"
+#: ⟨T⟩ of a seed: the summary's Kaplan–Meier mean, trips still under way at the end censored
+#: (``core/survival.py``); the window mean would drop the long trips a short run cannot finish.
+ESTIMATOR_KEY = "kaplan_meier"
+ESTIMATOR = "Kaplan–Meier mean, unfinished trips censored, every trip from the start"
 
 
 def _policy(path: str, policy_time: float, resolved: dict[str, dict[str, Any]]) -> tuple[np.ndarray, int]:
@@ -88,10 +91,11 @@ def outcome(seed: int, log: Path, wall_s: float) -> SeedOutcome:
 
     summary = summarize(load_run(log), steady_from=0.0)
     write_summary(summary, log.parent)
-    smart, naive = summary["smart"], summary["naive"]
-    return SeedOutcome(seed, smart["mean_T_over_tau"], naive["mean_T_over_tau"],
-                       tuple(smart["ci95_over_tau"]), tuple(naive["ci95_over_tau"]),
-                       (smart["arrivals"], naive["arrivals"]), summary["simulated_time_tau_omega"], wall_s)
+    smart, naive = (summary["estimators"][p][ESTIMATOR_KEY] for p in ("smart", "naive"))
+    return SeedOutcome(seed, smart["value_over_tau"], naive["value_over_tau"],
+                       tuple(smart["interval_over_tau"]), tuple(naive["interval_over_tau"]),
+                       (summary["smart"]["arrivals"], summary["naive"]["arrivals"]),
+                       summary["simulated_time_tau_omega"], wall_s)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,7 +1,8 @@
 """``launch_graph``: start the whole node graph from one YAML file, as separate processes.
 
     python -m turbswim_ros.cli.launch_graph --config config/graph2d.yaml [--shards N]
-        [--controller external [--external-controller none]] [--steps N] [--set section.key=value ...]
+        [--controller external [--external-controller naive_controller]] [--steps N]
+        [--set section.key=value ...]
 
 The YAML file is a ROS parameter file (``/**: ros__parameters: {run: ..., flow:
 ..., swimmers: ..., states: ..., learning: ..., graph: ...}``) or a plain engine
@@ -12,7 +13,9 @@ and allowed range); then the run folder ``<run.output>/<run.name>`` receives
 nodes read), and the nodes start: ``flow_solver``, ``swimmer`` × N
 (``-r __node:=swimmer_k -p shard_id:=k``), ``learner`` (which writes
 ``graph.mcap``, ``arrivals.csv``, ``q_history.npz`` and ``summary.md/json``
-there) and, with ``--controller external``, ``naive_controller``. At the end the
+there) and, only when asked (``--external-controller naive_controller``), the
+example controller ``naive_controller`` for ``controller: external`` shards; otherwise
+the shards wait for yours (``docs/protocol.md``). At the end the
 report module adds the figures made from the MCAP log (``--no-figures``: not). Each node's
 output is prefixed with its name; the learner's progress lines show the
 simulated time, the arrivals and the current mean T of smart and naive
@@ -121,9 +124,9 @@ def executable(name: str) -> list[str]:
 
 
 def node_commands(plan: GraphPlan, params_file: Path, folder: Path,
-                  external_controller: str = "naive_controller") -> dict[str, list[str]]:
+                  external_controller: str = "none") -> dict[str, list[str]]:
     """``{node name: argv}`` for every process of the graph (``external_controller``: the node that
-    answers ``controller: external`` shards, or ``none`` when the user runs their own)."""
+    answers ``controller: external`` shards, or ``none``, the default: the user runs their own)."""
     ros = ["--ros-args", "--params-file", str(params_file)]
     commands = {"flow_solver": executable("flow_solver") + ros}
     for k in range(plan.num_shards):
@@ -136,7 +139,7 @@ def node_commands(plan: GraphPlan, params_file: Path, folder: Path,
 
 
 def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | None = None,
-                       external_controller: str = "naive_controller") -> Path:
+                       external_controller: str = "none") -> Path:
     """Create the run folder and write ``params.yaml`` and ``ros_params.yaml``; fill ``plan.commands``."""
     run = plan.sections["run"]
     folder = run_folder.make_run_folder(output or run["output"], name or run["name"])
@@ -236,10 +239,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--shards", type=int, default=None, help="number of swimmer shards "
                         "(default: num_shards of the file, else 1)")
     parser.add_argument("--controller", default=None, help="swimmers.controller: "
-                        + ", ".join(CONTROLLERS) + " (external adds the naive_controller node)")
-    parser.add_argument("--external-controller", default="naive_controller",
-                        choices=("naive_controller", "none"),
-                        help="the node started for controller external (none: you run your own)")
+                        + ", ".join(CONTROLLERS) + " (external: the shards wait for a controller "
+                        "on /turbswim/shard_<k>/control_action)")
+    parser.add_argument("--external-controller", default="none", choices=("naive_controller", "none"),
+                        help="with controller external: also start this example controller "
+                        "(default none: you run your own; one controller per shard)")
     parser.add_argument("--steps", type=int, default=None, help="graph.max_steps")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                         help="override one parameter (repeatable)")

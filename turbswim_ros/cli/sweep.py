@@ -1,18 +1,24 @@
 """``sweep``: run a grid of training runs (Ṽ_s × B̃ × seeds) and aggregate them into the paper's figure.
 
     python -m turbswim_ros.cli.sweep run config/sweep_quick.yaml [--processes 2] [--no-aggregate]
+    python -m turbswim_ros.cli.sweep run FILE --scheduler tcp://10.0.0.1:8786      # an existing Dask cluster
+    python -m turbswim_ros.cli.sweep run FILE --cluster slurm --queue short --walltime 02:00:00 --cores 16
     python -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml | runs/sweeps/quick [--out DIR]
     python -m turbswim_ros.cli.sweep list config/sweep_quick.yaml
 
-``run`` starts every point not yet completed (resumable: Ctrl-C stops the
-running points, which are redone next time; completed ones are kept), shows
-points done, running and the estimated time left, and aggregates at the end.
+``run`` submits every point not yet completed as a Dask task: by default to
+an embedded LocalCluster of one-thread worker processes on this machine,
+with ``--scheduler`` to a running Dask scheduler, with ``--cluster slurm`` to
+Slurm jobs through dask-jobqueue (an optional extra). It is resumable (Ctrl-C
+or SIGTERM stops the running points, which are redone next time; completed
+ones are kept), shows points done, running, failed and the estimated time
+left, prints the Dask dashboard's address, and aggregates at the end.
 ``aggregate`` writes ``table.md``, ``table.csv``, ``points.csv``,
 ``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``).
 ``list`` prints the points and whether each is done. (``point FOLDER`` is the
-per-point process the runner starts.)
+per-point process a sweep task starts.)
 
-Exit status: 0 done, 1 a point failed, 2 invalid sweep file, 130 interrupted.
+Exit status: 0 done, 1 a point failed, 2 invalid sweep file or cluster options, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -41,7 +47,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run the points of a sweep file (resumable)")
     run.add_argument("file", help="sweep YAML file")
-    run.add_argument("--processes", type=int, default=None, help="points at once (default: sweep.processes)")
+    run.add_argument("--processes", type=int, default=None,
+                     help="local cluster: worker processes, i.e. points at once (default: sweep.processes, "
+                          "0 there: one per core)")
+    run.add_argument("--cluster", default=None, help="local (default), scheduler or slurm")
+    run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on an existing Dask scheduler, e.g. tcp://10.0.0.1:8786")
+    run.add_argument("--queue", default=None, help="slurm: partition of the worker jobs")
+    run.add_argument("--walltime", default=None, help="slurm: wall time of each job (default 01:00:00)")
+    run.add_argument("--cores", type=int, default=None, help="slurm: cores (one-thread workers) per job")
+    run.add_argument("--memory", default=None, help="slurm: memory per job (default 4GB)")
+    run.add_argument("--jobs", type=int, default=None, help="slurm: jobs to submit (default 1)")
+    run.add_argument("--retries", type=int, default=None,
+                     help="reruns of a point whose process failed (default 1)")
     run.add_argument("--no-aggregate", action="store_true", help="do not aggregate when all points are done")
     run.add_argument("--report-every", type=float, default=10.0, help="seconds between progress lines")
     agg = commands.add_parser("aggregate", help="tables and figure from a sweep file or sweep folder")
@@ -57,9 +75,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "point":
-        from ..sweep.runner import run_point
+        try:   # a SIGINT may come while the engine is still being imported
+            from ..sweep.point import run_point
 
-        return run_point(args.folder)
+            return run_point(args.folder)
+        except KeyboardInterrupt:
+            print(f"point {args.folder}: interrupted before it started; no completed marker written",
+                  file=sys.stderr)
+            return 130
     from ..sweep.grid import read_sweep_file
 
     try:
@@ -72,6 +95,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{name}: {path}")
             return 0
         sweep = read_sweep_file(args.file)
+        if args.command == "run":
+            from ..sweep.cluster import ClusterSpec
+
+            spec = ClusterSpec.resolve({key: getattr(args, key) for key in (
+                "cluster", "processes", "scheduler", "queue", "walltime", "cores", "memory", "jobs", "retries")})
     except (ParameterError, FileNotFoundError) as exc:
         print(f"sweep: {exc}", file=sys.stderr)
         return 2
@@ -82,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             done = is_complete(sweep.point_folder(p), sweep.point_meta(p)["config_hash"])
             print(f"{'done   ' if done else 'pending'} {p.name}")
         return 0
-    runner = SweepRunner(sweep, processes=args.processes, report_every_s=args.report_every,
+    runner = SweepRunner(sweep, cluster=spec, report_every_s=args.report_every,
                          source_text=Path(args.file).read_text(encoding="utf-8"))
     try:
         result = runner.run()

@@ -35,10 +35,16 @@ from .learner import Learner
 from .params import ParameterError, resolve
 from .qlearning import StateChanges
 from .run_file import RUN_PARAMETERS, node_parameters, resolve_sections, validate_config
-from .shard import Arrivals, SwimmerShard
+from .shard import GRADIENT_CONTROLLERS, Arrivals, Observation, SwimmerShard
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
 from .progress import RunProgress
+
+#: An in-process external controller: the masters' :class:`~.shard.Observation` of one shard at one
+#: iteration -> ``(actions, directions)``, one row per master: a discrete action of the state space,
+#: or -1 where the row of ``directions`` ((count, dim) unit vectors, else None) is ô itself
+#: (:meth:`~.shard.SwimmerShard.apply_control`); the same answer as a ControlAction message.
+Controller = Callable[[Observation], "tuple[np.ndarray, np.ndarray | None]"]
 
 
 def split_seeds(seed: int) -> dict[str, Any]:
@@ -145,6 +151,9 @@ class Engine:
     progress: Callable[[RunProgress], None] | None = None
     messages: Callable[[str], None] | None = None
     flow_diagnostics: list[dict[str, float]] = field(default_factory=list)
+    #: ``swimmers.controller: external`` in process: observation -> (actions, directions), see
+    #: :data:`Controller`; the graph takes the same answer over topics instead.
+    controller: "Controller | None" = None
 
     def __post_init__(self) -> None:
         sections = validate_config(self.config)
@@ -158,6 +167,14 @@ class Engine:
         self.flow.rng = seeds["flow"]
         self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
         self.state_space = make_state_space(self.flow.dim, **sections["states"])
+        external = self.sections["swimmers"]["controller"] == "external"
+        if external != (self.controller is not None):
+            raise ParameterError(
+                "parameter 'swimmers.controller' = 'external' needs an in-process controller in the "
+                "engine (Engine(config, controller=...), docs/controllers.md); the node graph takes one "
+                "over topics" if external else
+                f"an in-process controller is given but 'swimmers.controller' = "
+                f"{self.sections['swimmers']['controller']!r}; set it to 'external'")
         self.learner = Learner(self.state_space.num_states, self.state_space.num_actions,
                                sections["learning"], rng=seeds["arbitration"])
         learning = self.learner.params
@@ -170,7 +187,8 @@ class Engine:
             for k in range(self.num_shards)]
         self.arrivals = ArrivalLog()
         self.start_time = self.flow.time
-        self.flow_side = FlowSide(self.flow, RunClock(self.end_time))
+        self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
+                                  gradient=self.sections["swimmers"]["controller"] in GRADIENT_CONTROLLERS)
         self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False)
 
     @property
@@ -204,6 +222,9 @@ class Engine:
             rows = 3 * s.num_local
             sensed = s.sense(samples[offset:offset + rows], start.step, start.time, start.dt, q_before)
             offset += rows
+            if self.controller is not None:
+                actions, directions = self.controller(sensed.observation)
+                s.apply_control(np.arange(s.num_local), actions, directions)
             report = ShardReport.of(k, start, sensed)
             self.learner_side.add(report)
             reports.append(report)

@@ -22,13 +22,11 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
-import numpy as np
-from scipy import stats as scipy_stats
+from .statistics import t_interval
 
-__all__ = ["FROZEN_LEARNING", "PolicyEvaluation", "SeedOutcome", "frozen_config", "frozen_overrides",
-           "t_interval"]
+__all__ = ["FROZEN_LEARNING", "PolicyEvaluation", "SeedOutcome", "frozen_config", "frozen_overrides"]
 
 #: The learning parameters of a frozen greedy policy.
 FROZEN_LEARNING: dict[str, Any] = {"epsilon": 0.0, "update_rule": "none"}
@@ -53,21 +51,6 @@ def frozen_overrides(seed: int, *, fresh_flow: bool = False) -> list[str]:
     """:func:`frozen_config` as ``--set`` strings (for ``launch_graph`` and ``train``)."""
     body = frozen_config({}, seed, fresh_flow=fresh_flow)
     return [f"{section}.{key}={value}" for section, values in body.items() for key, value in values.items()]
-
-
-def t_interval(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
-    """Mean and Student t interval (low, high) of ``values``, taken as i.i.d. (one per seed).
-
-    Non-finite values are left out; fewer than two values give a NaN interval.
-    """
-    x = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
-    if x.size == 0:
-        return math.nan, math.nan, math.nan
-    mean = float(x.mean())
-    if x.size < 2:
-        return mean, math.nan, math.nan
-    half = float(scipy_stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return mean, mean - half, mean + half
 
 
 @dataclass(frozen=True)

@@ -166,6 +166,8 @@ class Flow:
         self.step_index = 0
         self.last_dt = 0.0
         self._fields: np.ndarray | None = None
+        self._gradient: np.ndarray | None = None
+        self._gradient_fft: Any = None
         self._tendency0: np.ndarray | None = None
         self._reference: dict[str, float] | None = None
 
@@ -221,6 +223,38 @@ class Flow:
 
         return interpolate(self.sampling_fields(), positions, self.length)
 
+    def velocity_gradient_fields(self) -> np.ndarray:
+        """Physical ``∂u_i/∂x_j`` at :attr:`time`, shape ``(dim·dim, n, …, n)``, row ``i·dim + j``.
+
+        Spectral derivatives of the (dealiased) velocity, ``i k_j û_i``, by
+        dim² inverse transforms; computed only when asked, once per step, and
+        cached like :meth:`sampling_fields` (read-only, valid until the next
+        :meth:`step`). For controllers that need the local flow's gradient
+        (e.g. surfing, ô ∝ exp(τ∇u)ᵀT̂).
+        """
+        if self._gradient is None:
+            from .fft import RealFFT
+
+            d, g = self.dim, self.grid
+            if self._gradient_fft is None:
+                self._gradient_fft = RealFFT(self.n, d, batch=d * d)
+            fft, u_hat = self._gradient_fft, self.velocity_hat()
+            for i in range(d):
+                for j in range(d):
+                    np.multiply(u_hat[i], 1j * g.k[j] / g.normalisation, out=fft.spectral[i * d + j])
+            gradient = fft.backward().view()
+            gradient.flags.writeable = False
+            self._gradient = gradient
+        return self._gradient
+
+    def sample_velocity_gradient(self, positions: np.ndarray) -> np.ndarray:
+        """``∂u_i/∂x_j`` at ``positions`` ``(count, dim)``: ``(count, dim, dim)``, interpolated like u."""
+        from .sampling import interpolate
+
+        count = np.shape(positions)[0]
+        return interpolate(self.velocity_gradient_fields(), positions, self.length).reshape(
+            count, self.dim, self.dim)
+
     def max_speed(self) -> float:
         """``max_x |u|`` over the collocation points at :attr:`time`."""
         u = self.sampling_fields()[: self.dim]
@@ -253,7 +287,7 @@ class Flow:
         self.time += dt
         self.step_index += 1
         self.last_dt = dt
-        self._fields = None
+        self._fields = self._gradient = None
         return dt
 
     def run(self, duration: float, callback: Callable[["Flow"], None] | None = None) -> int:

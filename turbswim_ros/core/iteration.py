@@ -78,8 +78,9 @@ class IterationStart:
 class FlowSide:
     """The flow owner's part of an iteration: announce ``(t_n, dt_n, final)``, sample, advance."""
 
-    def __init__(self, flow: Any, clock: RunClock, step: int = 0) -> None:
-        self.flow, self.clock, self.step = flow, clock, step
+    def __init__(self, flow: Any, clock: RunClock, step: int = 0, *, gradient: bool = False) -> None:
+        """``gradient``: samples also carry ∂u_i/∂x_j (for controllers that need it, e.g. surfing)."""
+        self.flow, self.clock, self.step, self.gradient = flow, clock, step, gradient
         self.dt = flow.cfl_dt()
         self.current: IterationStart | None = None
 
@@ -90,8 +91,13 @@ class FlowSide:
         return self.current
 
     def sample(self, positions: np.ndarray) -> np.ndarray:
-        """``u`` and ``ω`` at ``positions`` (columns of :meth:`~.flow.Flow.sample`) at ``t_n``."""
-        return self.flow.sample(positions)
+        """``u`` and ``ω`` at ``positions`` (columns of :meth:`~.flow.Flow.sample`) at ``t_n``, then
+        ``∂u_i/∂x_j`` (row-major, dim² columns) when asked (:func:`~.shard.sample_width`)."""
+        samples = self.flow.sample(positions)
+        if not self.gradient:
+            return samples
+        gradient = self.flow.sample_velocity_gradient(positions)
+        return np.concatenate([samples, gradient.reshape(len(samples), -1)], axis=1)
 
     def advance(self) -> None:
         """Step the DNS by ``dt_n``; unless that was the last iteration, compute ``dt_{n+1}``."""

@@ -15,11 +15,20 @@ Definitions (paper, section "Results" and the naive-swimmer subsection):
 - P^>(T) = ∫_T^∞ ℘(τ) dτ, the complementary cumulative distribution, whose
   exponential tail P^> ~ exp(−T/⟨T⟩) is the trapping signature; ⟨T⟩ of a
   strategy is ⟨T|t→∞,Δ⟩, the mean over arrivals after the learning transient.
+
+Censoring. Every mean over arrivals here (:func:`steady_state_mean`,
+:func:`mean_with_confidence` of a window's T) is a *window mean, censored
+trips excluded*: trips still running at the end of the run never count, so it
+is biased low when trips are not short against the run. The censoring-aware
+estimators — Kaplan–Meier P^>(T) with Greenwood bands, the restricted mean,
+the Kaplan–Meier mean with an exponential tail, the rate-based (Little's law)
+⟨T⟩ and a block bootstrap — live in :mod:`.survival` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +37,8 @@ from scipy import stats as scipy_stats
 
 from .columns import ColumnStore
 from .params import Parameter
+from .survival import (Estimate, SurvivalCurve, Trips, fleet_trips, kaplan_meier,  # noqa: F401 (re-export)
+                       km_mean, rate_based_mean, restricted_mean)
 
 MASTER = SMART = 0
 SLAVE = 1
@@ -273,6 +284,20 @@ def collapse(T: np.ndarray) -> np.ndarray:
     return T / np.mean(T)
 
 
+def t_interval(values: Any, confidence: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): the Student-t interval of the mean of ``values``, taken as i.i.d. (e.g. one
+    value per seed). Non-finite values are left out; fewer than two give a NaN interval."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(np.mean(v))
+    if v.size < 2:
+        return mean, math.nan, math.nan
+    half = float(scipy_stats.t.ppf(0.5 + confidence / 2, v.size - 1) * np.std(v, ddof=1) / math.sqrt(v.size))
+    return mean, mean - half, mean + half
+
+
 def mean_with_confidence(T: np.ndarray, confidence: float = 0.95, *, method: str = "t",
                          rng: np.random.Generator | None = None,
                          n_bootstrap: int = 2000) -> tuple[float, float, float]:
@@ -285,8 +310,7 @@ def mean_with_confidence(T: np.ndarray, confidence: float = 0.95, *, method: str
     mean = float(np.mean(T))
     alpha = 1.0 - confidence
     if method == "t":
-        half = scipy_stats.t.ppf(1 - alpha / 2, T.size - 1) * np.std(T, ddof=1) / np.sqrt(T.size)
-        return mean, float(mean - half), float(mean + half)
+        return t_interval(T, confidence)
     if method == "bootstrap":
         if rng is None:
             raise ValueError("the bootstrap needs a numpy.random.Generator (rng=...)")
@@ -317,7 +341,12 @@ def last_control_map_change(steps: np.ndarray, maps: np.ndarray) -> int:
 
 
 def steady_state_mean(arrival_time: np.ndarray, T: np.ndarray, t_start: float) -> float:
-    """⟨T⟩ = ⟨T|t→∞,Δ⟩: the mean T of arrivals at or after ``t_start`` (NaN if none)."""
+    """Window mean, censored trips excluded: the mean T of arrivals at or after ``t_start`` (NaN if none).
+
+    The paper's ⟨T|t→∞,Δ⟩ read over the arrivals of a window; trips still in
+    flight at the end are left out, so it is biased low for slow strategies
+    (use :func:`.survival.km_mean` or :func:`.survival.rate_based_mean`).
+    """
     arrival_time, T = _sorted_by_arrival(arrival_time, T)
     late = T[arrival_time >= t_start]
     return float(np.mean(late)) if late.size else float("nan")

@@ -5,19 +5,30 @@
 
 (Pedley & Kessler's gyrotactic swimmer with the gravity direction replaced by
 the control direction ô.) The flow is sampled once per flow step, at the
-swimmers' positions ``X_n`` at the start of the step; u(X_n), ω(X_n) and ô
-are then held over the step.
+swimmers' positions ``X_n`` at the start of the step (u_n, ω_n; ô_n is set
+from them by the shard), and each swimmer keeps the previous step's sample
+(``previous_sample``: u, ω, ô at ``X_{n−1}``).
 
 The scheme that runs (:func:`advance_population`, one fused numba pass per
-population, per swimmer):
+population, per swimmer) is a one-sample-per-step multistep scheme:
 
-1. ``p̂(t + Δt/2)`` by one Strang step of Δt/2 (below);
-2. ``X_{n+1} = X_n + Δt [(1 + r/2) u_n − (r/2) u_{n−1}] + V_s Δt p̂(t + Δt/2)``,
-   ``r = Δt/Δt_prev``, wrapped into the box: variable-step second-order
-   Adams–Bashforth on the sampled fluid velocity (forward Euler on the first
-   step after a (re)release, when there is no history) and the midpoint rule
-   on the swimming term; u_n becomes the history of the next step;
-3. ``p̂(t + Δt)`` by a second Strang step of Δt/2 with the same coefficients.
+1. the mid-step values ``f_{n+1/2} = f_n + (r/2)(f_n − f_{n−1})`` of
+   ``f = u, ω, ô`` (:func:`midpoint_sample`), ``r = Δt/Δt_prev``: the
+   linear extrapolation along the swimmer's path of its last two samples,
+   second-order accurate; ô_{n+1/2} is renormalised, and extrapolated only
+   where ô turned by less than 60° over the previous step (``ô_n·ô_{n−1} ≥``
+   :data:`CONTROL_CONTINUITY`): a change of action turns ô by 90° or 180°
+   (the actions of both state spaces are orthogonal or opposite), and is not
+   a path to extrapolate along. Without history (the first step after a
+   (re)release, or the first step of the run) the step holds u_n, ω_n and
+   ô_n: a first-order start;
+2. ``p̂(t + Δt/2)`` by one Strang step of Δt/2 (below) with ω_{n+1/2}, ô_{n+1/2};
+3. ``X_{n+1} = X_n + Δt u_{n+1/2} + V_s Δt p̂(t + Δt/2)``, wrapped into the box:
+   variable-step second-order Adams–Bashforth on the sampled fluid velocity
+   (``Δt u_{n+1/2} = Δt [(1 + r/2) u_n − (r/2) u_{n−1}]``) and the midpoint
+   rule on the swimming term;
+4. ``p̂(t + Δt)`` by a second Strang step of Δt/2 with the same coefficients;
+   u_n, ω_n, ô_n become the swimmer's ``previous_sample``.
 
 A Strang step of length h (Strang 1968) composes the two exactly solvable
 parts of eq. (4) with ω and ô frozen, ``p̂ → A(h/2) ∘ R(h) ∘ A(h/2) p̂``:
@@ -25,8 +36,9 @@ parts of eq. (4) with ω and ô frozen, ``p̂ → A(h/2) ∘ R(h) ∘ A(h/2) p̂
 about ω), ``A(t)`` the exact alignment with a fixed ô,
 ``dp̂/dt = (1/2B)[ô − (ô·p̂)p̂]``, along which ``tan(θ/2)`` decays as
 ``exp(−t/2B)`` (θ the angle between p̂ and ô). The alignment is the outer
-operator so that B → 0 is continuous: B = 0 gives p̂ = ô exactly (so such a
-swimmer swims exactly along ô), and B = ∞ leaves the pure rotation.
+operator so that B → 0 is continuous: B = 0 gives p̂ = ô_{n+1/2} exactly (so
+such a swimmer swims exactly along its mid-step ô), and B = ∞ leaves the
+pure rotation.
 
 2D runs the Strang step in homogeneous half-angle coordinates
 ``u ∝ (cos θ/2, sin θ/2)`` of p̂ relative to ô, in which both exact flows are
@@ -37,12 +49,18 @@ from ``M M u``), and p̂ is read back as ``cos θ ô + sin θ ô⊥``, a unit ve
 by construction. 3D keeps the vector form: Rodrigues' rotation and the
 closed-form alignment, renormalised against round-off.
 
-Accuracy. With ω and ô frozen, each Strang step is second order and exact in
-its two limits (ω = 0: the exact alignment; B = ∞: the exact rotation); AB2 is
-second order on the sampled u. But ω is sampled only at X_n and held over the
-step, not followed along the path: where ω varies along a trajectory the
-orientation, and through the midpoint p̂ the position, are only first order
-in Δt (issue #12).
+Accuracy. Freezing ω and ô at their mid-step values makes the two Strang
+half steps together a second-order step of eq. (4) (a frozen coefficient
+taken at the middle of the step errs by O(Δt³) per step), and p̂(t + Δt/2)
+is accurate to O(Δt²), which is what the midpoint swimming term needs; AB2
+is second order on u. The samples are taken along the path in space and time
+(u_n = u(X_n, t_n)), so the extrapolation follows both the motion through a
+non-uniform flow and the flow's own time dependence: X and p̂ are second
+order in Δt, with ô fixed or following T̂ (``tests/test_swimmer_order.py``:
+observed orders 1.93–2.06 against DOP853, 2D and 3D, in frozen flows sampled
+through ``Flow.sample`` and in time-dependent ones). A first-order step (no
+history, or a change of action) happens at isolated instants, a bounded
+number per unit time, and costs O(Δt²) each.
 
 Release and arrival (caption of the paper's trapping figure): targets uniform in the box, the
 swimmer placed at torus distance ``r₀`` (default L/3) from its target in a
@@ -66,8 +84,9 @@ from .random_streams import unit_vectors
 
 __all__ = [
     "RELEASE_UNIFORMS", "physical_controls", "release", "arrived", "alignment_factor",
-    "advance_population", "orientation_start", "orientation_step", "position_step", "cos_sin",
-    "SMALL_ANGLE",
+    "advance_population", "midpoint_sample", "store_sample", "extrapolate", "orientation_start",
+    "orientation_step", "position_step", "cos_sin", "SMALL_ANGLE", "PREVIOUS_SAMPLE_WIDTH",
+    "CONTROL_CONTINUITY",
 ]
 
 #: Uniforms one release needs per swimmer: target (dim), placement direction, p̂ (dim − 1 each).
@@ -93,34 +112,95 @@ def physical_controls(swim_speed_ratio: float, reorientation_ratio: float, u_rms
 
 
 # -- per-swimmer steps --------------------------------------------------------------------------
-# Helpers take and return scalars (or work on one row ``i`` in place) and are
-# inlined into the kernel loop. The dimension is the compile-time ``dims`` tag
+# Helpers take and return scalars or tuples (or work on one row ``i`` in place)
+# and are inlined into the kernel loop. Vectors travel as 3-tuples (2D leaves
+# the third entry 0). The dimension is the compile-time ``dims`` tag
 # (geometry.dimension_tag), so each dimension compiles without the other's
 # code. The arithmetic of a swimmer is the same in any batch (no fastmath, no
 # reductions across swimmers), hence shard-independent.
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _ab2_increment(v: float, v_previous: float, history: bool, half_ratio: float) -> float:
-    """Velocity of one AB2 step, ``(1 + r/2) v − (r/2) v_prev`` (``half_ratio = r/2``), or ``v`` (Euler)."""
-    return (1.0 + half_ratio) * v - half_ratio * v_previous if history else v
+
+#: Columns of a swimmer's ``previous_sample``: u (dim), ω (1 or 3), ô (dim) at the previous step.
+PREVIOUS_SAMPLE_WIDTH = {2: 2 + 1 + 2, 3: 3 + 3 + 3}
+#: ô is extrapolated to mid-step only where ``ô_n·ô_{n−1}`` is at least this (it turned by < 60°).
+CONTROL_CONTINUITY = 0.5
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def position_step(position: np.ndarray, velocity: np.ndarray, previous_velocity: np.ndarray,
-                  direction: np.ndarray, i: int, dt: float, swim: float, history: bool,
-                  half_ratio: float, length: float, dims: tuple) -> None:
-    """Step 2 of the scheme (module docstring) for row i, in place.
+def extrapolate(value: float, previous: float, history: bool, half_ratio: float) -> float:
+    """The mid-step value ``f + (r/2)(f − f_prev)`` (``half_ratio = r/2``) where ``history``, else ``f``.
 
-    ``X ← wrap(wrap(X + Δt·AB2(u)) + swim·p̂)`` with ``swim = V_s Δt`` and p̂
-    the row's current direction (the midpoint one in the fused kernel); AB2
-    where ``history`` (with ``half_ratio = r/2``), Euler otherwise. The
-    sampled u becomes ``previous_velocity``.
+    A constant stays bit for bit (``f − f_prev = 0``); without history
+    ``previous`` is not read, so it may hold anything (NaN included).
+    """
+    return value + half_ratio * (value - previous) if history else value
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _control_midpoint(control: np.ndarray, previous: np.ndarray, i: int, history: bool,
+                      half_ratio: float, dims: tuple) -> tuple[float, float, float]:
+    """ô_{n+1/2} of row i: extrapolated and renormalised where ô moved continuously, else ô_n."""
+    dim = len(dims)
+    first = dim + (1 if dim == 2 else 3)  # the ô columns of ``previous``
+    o = (control[i, 0], control[i, 1], control[i, 2] if dim == 3 else 0.0)
+    dot, moved = 0.0, False
+    for k in range(dim):
+        dot += o[k] * previous[i, first + k]
+        moved = moved or o[k] != previous[i, first + k]
+    if not (history and moved and dot >= CONTROL_CONTINUITY):
+        return o  # held: no history, a jump (new action), or exactly constant (kept bit for bit)
+    e0 = o[0] + half_ratio * (o[0] - previous[i, first])
+    e1 = o[1] + half_ratio * (o[1] - previous[i, first + 1])
+    e2 = o[2] + half_ratio * (o[2] - previous[i, first + 2]) if dim == 3 else 0.0
+    inverse = 1.0 / math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)  # |e| ≥ 1 for unit ô_n, ô_{n−1}: no zero
+    return e0 * inverse, e1 * inverse, e2 * inverse
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def midpoint_sample(velocity: np.ndarray, vorticity: np.ndarray, control: np.ndarray,
+                    previous: np.ndarray, i: int, history: bool, half_ratio: float,
+                    dims: tuple) -> tuple:
+    """Step 1 of the scheme (module docstring) for row i: ``(u, ω, ô)`` at mid-step, three 3-tuples.
+
+    ``previous``: the row's ``previous_sample`` (read only where
+    ``history``); 2D gives ``ω = (ω_z, 0, 0)`` and zero third components.
+    """
+    dim = len(dims)
+    u = (extrapolate(velocity[i, 0], previous[i, 0], history, half_ratio),
+         extrapolate(velocity[i, 1], previous[i, 1], history, half_ratio),
+         extrapolate(velocity[i, 2], previous[i, 2], history, half_ratio) if dim == 3 else 0.0)
+    if dim == 2:
+        w = (extrapolate(vorticity[i, 0], previous[i, 2], history, half_ratio), 0.0, 0.0)
+    else:
+        w = (extrapolate(vorticity[i, 0], previous[i, 3], history, half_ratio),
+             extrapolate(vorticity[i, 1], previous[i, 4], history, half_ratio),
+             extrapolate(vorticity[i, 2], previous[i, 5], history, half_ratio))
+    return u, w, _control_midpoint(control, previous, i, history, half_ratio, dims)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def store_sample(previous: np.ndarray, velocity: np.ndarray, vorticity: np.ndarray,
+                 control: np.ndarray, i: int, dims: tuple) -> None:
+    """Row i's ``previous_sample`` := its u_n, ω_n, ô_n (the history of the next step)."""
+    dim = len(dims)
+    n_omega = 1 if dim == 2 else 3
+    for k in range(dim):
+        previous[i, k] = velocity[i, k]
+        previous[i, dim + n_omega + k] = control[i, k]
+    for k in range(n_omega):
+        previous[i, dim + k] = vorticity[i, k]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def position_step(position: np.ndarray, direction: np.ndarray, i: int, u: tuple, dt: float,
+                  swim: float, length: float, dims: tuple) -> None:
+    """Step 3 of the scheme for row i, in place: ``X ← wrap(wrap(X + Δt u) + swim·p̂)``.
+
+    ``u``: the mid-step fluid velocity (:func:`midpoint_sample`), ``swim = V_s Δt``,
+    p̂ the row's current direction (the mid-step one in the fused kernel).
     """
     for k in range(len(dims)):
-        v = velocity[i, k]
-        x = wrap_one(position[i, k] + dt * _ab2_increment(v, previous_velocity[i, k], history, half_ratio),
-                     length)
+        x = wrap_one(position[i, k] + dt * u[k], length)
         position[i, k] = wrap_one(x + swim * direction[i, k], length)
-        previous_velocity[i, k] = v
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -134,8 +214,8 @@ def _normalise_3d(p: np.ndarray, i: int) -> None:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _rotation_3d(w: np.ndarray, i: int, h: float) -> tuple[float, float, float]:
-    """Coefficients of the rotation of row i by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
+def _rotation_3d(w: tuple, h: float) -> tuple[float, float, float]:
+    """Coefficients of the rotation by the angle |ω| h about ω (exact flow of ½ ω × p over 2h).
 
     Rodrigues, ``p cos a + (ω × p) sin(a)/|ω| + ω (ω·p)(1 − cos a)/|ω|²`` with
     ``a = |ω| h``, written with the half angle: ``sin(a)/|ω| = h sinc(a/2) cos(a/2)``,
@@ -143,7 +223,7 @@ def _rotation_3d(w: np.ndarray, i: int, h: float) -> tuple[float, float, float]:
     (``sinc x = sin x / x``), so ω → 0 needs no division and one sin, one cos;
     returns ``(cos a, sin(a)/|ω|, (1 − cos a)/|ω|²)``.
     """
-    wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+    wx, wy, wz = w
     b = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz) * h  # half the rotation angle
     sb, cb = math.sin(b), math.cos(b)
     half = sb / (b if b != 0.0 else 1.0) if b != 0.0 else 1.0  # sin(a/2)/(a/2)
@@ -151,9 +231,9 @@ def _rotation_3d(w: np.ndarray, i: int, h: float) -> tuple[float, float, float]:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _rotate_3d(p: np.ndarray, w: np.ndarray, i: int, ca: float, sa: float, ka: float) -> None:
-    """In place: the rotation of :func:`_rotation_3d` applied to row i, renormalised against round-off."""
-    wx, wy, wz = w[i, 0], w[i, 1], w[i, 2]
+def _rotate_3d(p: np.ndarray, i: int, w: tuple, ca: float, sa: float, ka: float) -> None:
+    """In place: the rotation of :func:`_rotation_3d` about ``w`` applied to row i, renormalised."""
+    wx, wy, wz = w
     x, y, z = p[i, 0], p[i, 1], p[i, 2]
     cos_term = ka * (wx * x + wy * y + wz * z)
     p[i, 0] = ca * x + sa * (wy * z - wz * y) + cos_term * wx
@@ -163,8 +243,8 @@ def _rotate_3d(p: np.ndarray, w: np.ndarray, i: int, ca: float, sa: float, ka: f
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _align_3d(p: np.ndarray, o: np.ndarray, i: int, q: float) -> None:
-    """In place: exact flow of ``(1/2B)[ô − (ô·p̂)p̂]`` on row i, ``q = exp(−t/2B)``.
+def _align_3d(p: np.ndarray, i: int, o: tuple, q: float) -> None:
+    """In place: exact flow of ``(1/2B)[ô − (ô·p̂)p̂]`` on row i toward ô = ``o``, q = exp(−t/2B).
 
     With ``c = ô·p̂``, ``tan(θ/2) → q tan(θ/2)`` gives
     ``p' = [((1 + c) − q²(1 − c)) ô + 2q (p̂ − c ô)] / ((1 + c) + q²(1 − c))``,
@@ -176,7 +256,7 @@ def _align_3d(p: np.ndarray, o: np.ndarray, i: int, q: float) -> None:
     """
     c = 0.0
     for k in range(3):
-        c += o[i, k] * p[i, k]
+        c += o[k] * p[i, k]
     q2 = q * q
     denominator = (1.0 + c) + q2 * (1.0 - c)
     finite = (q > 0.0) & (denominator > 0.0)
@@ -186,12 +266,12 @@ def _align_3d(p: np.ndarray, o: np.ndarray, i: int, q: float) -> None:
     across = 2.0 * q * inverse
     norm = 0.0
     for k in range(3):
-        v = along * o[i, k] + across * (p[i, k] - c * o[i, k])
+        v = along * o[k] + across * (p[i, k] - c * o[k])
         norm += v * v
     scale = 1.0 / math.sqrt(norm if norm > 0.0 else 1.0)
     for k in range(3):
-        v = (along * o[i, k] + across * (p[i, k] - c * o[i, k])) * scale
-        v = v if finite else o[i, k]
+        v = (along * o[k] + across * (p[i, k] - c * o[k])) * scale
+        v = v if finite else o[k]
         p[i, k] = p[i, k] if keep else v
 
 
@@ -266,45 +346,44 @@ def _direction_2d(u0: float, u1: float, ox: float, oy: float, q: float) -> tuple
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def orientation_start(direction: np.ndarray, control: np.ndarray, vorticity: np.ndarray, i: int,
-                      h: float, q: float, dims: tuple) -> tuple:
-    """The state of row i for Strang steps ``A(h/2) R(h) A(h/2)`` of length h (module docstring).
+def orientation_start(direction: np.ndarray, i: int, w: tuple, o: tuple, h: float, q: float,
+                      dims: tuple) -> tuple:
+    """The state of row i for Strang steps ``A(h/2) R(h) A(h/2)`` of length h with ω = ``w``, ô = ``o``.
 
+    ``w``, ``o``: 3-tuples (:func:`midpoint_sample`; ô a unit vector);
     ``q = exp(−h/4B)`` is :func:`alignment_factor` of each alignment half.
-    Returns ``(u0, u1, ox, oy, c0, c1, c2, c3)``: in 2D the half-angle
-    coordinates u of p̂ relative to ô, ô itself (held in registers: reloading
-    it after the position step measured 4 % slower) and the step's matrix M;
-    in 3D zeros and the Rodrigues coefficients of the rotation over h
-    (:func:`_rotation_3d`). The coefficients depend on ω, h and q only, so the
-    steps of one flow step share them (:func:`orientation_step`).
+    Returns ``(u0, u1, c0, c1, c2, c3)``: in 2D the half-angle coordinates u
+    of p̂ relative to ô and the step's matrix M; in 3D zeros and the Rodrigues
+    coefficients of the rotation over h (:func:`_rotation_3d`). The
+    coefficients depend on ω, h and q only, so the steps of one flow step
+    share them (:func:`orientation_step`).
     """
     if len(dims) == 2:
-        ox, oy = control[i, 0], control[i, 1]
-        u0, u1 = _half_angle_2d(direction[i, 0], direction[i, 1], ox, oy)
-        m00, m01, m10, m11 = _strang_matrix_2d(vorticity[i, 0] * (0.5 * (0.5 * h)), q)
-        return u0, u1, ox, oy, m00, m01, m10, m11
-    ca, sa, ka = _rotation_3d(vorticity, i, 0.5 * h)
-    return 0.0, 0.0, 0.0, 0.0, ca, sa, ka, 0.0
+        u0, u1 = _half_angle_2d(direction[i, 0], direction[i, 1], o[0], o[1])
+        m00, m01, m10, m11 = _strang_matrix_2d(w[0] * (0.5 * (0.5 * h)), q)
+        return u0, u1, m00, m01, m10, m11
+    ca, sa, ka = _rotation_3d(w, 0.5 * h)
+    return 0.0, 0.0, ca, sa, ka, 0.0
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def orientation_step(direction: np.ndarray, control: np.ndarray, vorticity: np.ndarray, i: int,
-                     state: tuple, q: float, dims: tuple) -> tuple:
-    """One Strang step of row i from ``state`` (:func:`orientation_start`): p̂ written to the row.
+def orientation_step(direction: np.ndarray, i: int, w: tuple, o: tuple, state: tuple, q: float,
+                     dims: tuple) -> tuple:
+    """One Strang step of row i from ``state`` (:func:`orientation_start`, same ``w``, ``o``): p̂ written.
 
     Returns the state after the step: in 2D the steps compose in the
     half-angle coordinates (``u ← M u``; p̂ is read back from u, not u from
     p̂), in 3D the row itself is the state (align, rotate, align).
     """
-    u0, u1, ox, oy, c0, c1, c2, c3 = state
+    u0, u1, c0, c1, c2, c3 = state
     if len(dims) == 2:
         u0, u1 = c0 * u0 + c1 * u1, c2 * u0 + c3 * u1
-        direction[i, 0], direction[i, 1] = _direction_2d(u0, u1, ox, oy, q)
+        direction[i, 0], direction[i, 1] = _direction_2d(u0, u1, o[0], o[1], q)
     else:
-        _align_3d(direction, control, i, q)
-        _rotate_3d(direction, vorticity, i, c0, c1, c2)
-        _align_3d(direction, control, i, q)
-    return u0, u1, ox, oy, c0, c1, c2, c3
+        _align_3d(direction, i, o, q)
+        _rotate_3d(direction, i, w, c0, c1, c2)
+        _align_3d(direction, i, o, q)
+    return u0, u1, c0, c1, c2, c3
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -314,27 +393,29 @@ def alignment_factor(t: float, b: float) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
+def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample: np.ndarray,
                     has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                     vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,
                     swim_speed: float, q: float, length: float, dims: tuple) -> None:
     half = 0.5 * dt  # each half step is a Strang step of dt/2
-    ab2 = previous_dt > 0.0
-    half_ratio = 0.5 * dt / previous_dt if ab2 else 0.0
+    multistep = previous_dt > 0.0
+    half_ratio = 0.5 * dt / previous_dt if multistep else 0.0
     swim = swim_speed * dt
     for i in range(position.shape[0]):
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
             frozen[i] = False
             continue
-        state = orientation_start(direction, control, vorticity, i, half, q, dims)
-        state = orientation_step(direction, control, vorticity, i, state, q, dims)  # p̂(t + dt/2)
-        position_step(position, velocity, previous_velocity, direction, i, dt, swim,
-                      ab2 and has_history[i], half_ratio, length, dims)
+        u, w, o = midpoint_sample(velocity, vorticity, control, previous_sample, i,
+                                  multistep and has_history[i], half_ratio, dims)
+        store_sample(previous_sample, velocity, vorticity, control, i, dims)
         has_history[i] = True
-        orientation_step(direction, control, vorticity, i, state, q, dims)  # p̂(t + dt)
+        state = orientation_start(direction, i, w, o, half, q, dims)
+        state = orientation_step(direction, i, w, o, state, q, dims)  # p̂(t + dt/2)
+        position_step(position, direction, i, u, dt, swim, length, dims)
+        orientation_step(direction, i, w, o, state, q, dims)  # p̂(t + dt)
 
 
-def advance_population(position: np.ndarray, direction: np.ndarray, previous_velocity: np.ndarray,
+def advance_population(position: np.ndarray, direction: np.ndarray, previous_sample: np.ndarray,
                        has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                        vorticity: np.ndarray, control_direction: np.ndarray, dt: float,
                        previous_dt: float, swim_speed: float, reorientation_time: float,
@@ -342,22 +423,29 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_vel
     """One step of eqs. (3)–(4) for a population, in place: the scheme of the module docstring.
 
     ``velocity``, ``vorticity``: the flow sampled at the positions (u only,
-    without the swimming term); ``control_direction``: ô;
+    without the swimming term); ``control_direction``: ô (unit vectors);
+    ``previous_sample``: ``(count, PREVIOUS_SAMPLE_WIDTH[dim])``, each row's
+    u, ω, ô of the previous step, read where ``has_history`` (and
+    ``previous_dt > 0``) and overwritten with this step's;
     ``reorientation_time``: B, ``0 <= B <= inf``. Frozen swimmers (released
-    at this iteration) do not move; every ``frozen`` flag is cleared.
-    ``position``, ``direction``, ``previous_velocity``, ``has_history``,
-    ``frozen`` are updated in place and must be C-contiguous float64 (bool for
-    the flags). One numba loop with per-swimmer arithmetic only, so the result
-    of a swimmer does not depend on the batch.
+    at this iteration) do not move and keep their history; every ``frozen``
+    flag is cleared. ``position``, ``direction``, ``previous_sample``,
+    ``has_history``, ``frozen`` are updated in place and must be C-contiguous
+    float64 (bool for the flags). One numba loop with per-swimmer arithmetic
+    only, so the result of a swimmer does not depend on the batch.
     """
     if not (reorientation_time >= 0):
         raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
+    dim = position.shape[1]
+    if previous_sample.shape != (position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim]):
+        raise ValueError(f"previous_sample must have shape {(position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim])} "
+                         f"(u, ω, ô per swimmer), got {previous_sample.shape}")
     q = alignment_factor(0.5 * (0.5 * float(dt)), float(reorientation_time))
-    _advance_kernel(position, direction, previous_velocity, has_history, frozen,
+    _advance_kernel(position, direction, previous_sample, has_history, frozen,
                     np.asarray(velocity, dtype=np.float64), np.asarray(vorticity, dtype=np.float64),
                     np.asarray(control_direction, dtype=np.float64),
                     float(dt), float(previous_dt), float(swim_speed), q, float(length),
-                    dimension_tag(position.shape[1]))
+                    dimension_tag(dim))
 
 
 def release(uniforms: np.ndarray, dim: int, length: float,

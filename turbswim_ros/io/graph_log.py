@@ -24,9 +24,11 @@ from .log_policy import LoggingPolicy
 from .mcap_log import McapLogger
 from .records import parameters_record
 
-__all__ = ["GraphRecorder", "MCAP_NAME"]
+__all__ = ["GraphRecorder", "MCAP_NAME", "REJECTED_RECORD"]
 
 MCAP_NAME = "graph.mcap"
+REJECTED_RECORD = "rejected_messages"
+"""The ``parameters/`` Metadata record of the messages the graph refused (see :meth:`GraphRecorder.close`)."""
 
 
 def _flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -100,13 +102,25 @@ class GraphRecorder:
         if self.policy.q(version, updates, final):
             self.write(topic, data, stamp_ns)
 
+    def flush_if_due(self) -> None:
+        """Hand the open chunk to the OS if ``graph.mcap_flush_interval`` has passed (a node timer
+        calls this, so a stalled graph's last messages survive a SIGKILL too)."""
+        if not self.logger.finished:
+            self.logger.flush_if_due()
+
     def set_reference(self, values: Mapping[str, Any], start_ns: int) -> None:
         """The run's scales (:data:`REFERENCE_NODE` record) and start time, once known."""
         self.reference = dict(values)
         self.start_ns = start_ns
 
-    def close(self) -> None:
-        """Write the parameter records and finish the file (idempotent)."""
+    def close(self, rejected: Mapping[str, int] | None = None) -> None:
+        """Write the parameter records and finish the file (idempotent).
+
+        ``rejected``: the messages the graph refused, flat ``{"total": n, "<node> <topic>
+        <reason>": n}``, written (when the total is not 0, so that an undisturbed run logs what
+        the engine logs) as the parameters record :data:`REJECTED_RECORD` on ``/turbswim/parameters``
+        and as Metadata; ``summary.json`` copies it.
+        """
         if self.logger.finished:
             return
         try:
@@ -119,6 +133,8 @@ class GraphRecorder:
                 records[section] = values
             if self.reference is not None:
                 records[REFERENCE_NODE] = self.reference
+            if rejected and rejected.get("total"):
+                records[REJECTED_RECORD] = dict(rejected)
             for node, values in records.items():
                 self.logger.write_parameters(node, values)
                 data = self._encoder.encode(self.type_of(topics.PARAMETERS), parameters_record(node, values))

@@ -491,7 +491,8 @@ def install_finish_on_signals(logger: McapLogger,
     """On each of ``signals``, finish ``logger`` and then do what the signal did before.
 
     The previous Python handler runs afterwards: for ``SIGINT`` by default that
-    raises ``KeyboardInterrupt``; for a default (``SIG_DFL``) ``SIGTERM`` the
+    raises ``KeyboardInterrupt``; a signal the process ignores (``SIG_IGN``, as
+    under ``nohup`` or in a background job) stays ignored; for a default (``SIG_DFL``) ``SIGTERM`` the
     default action is re-raised, so the process still dies of the signal and its
     exit status says so. A signal arriving in the middle of a write of the same
     thread is acted on when that write returns. Must be called from the main
@@ -515,14 +516,16 @@ def install_finish_on_signals(logger: McapLogger,
         before = previous.get(signum, signal.SIG_DFL)
         if callable(before):
             before(signum, frame)
-        elif before == signal.SIG_IGN:
-            return
         else:                                    # SIG_DFL (or None: installed outside Python)
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
 
     for signum in signals:
         previous[signum] = signal.getsignal(signum)
+        if previous[signum] == signal.SIG_IGN:
+            # the process was told to ignore it (nohup, a background job): finishing the log
+            # on it would leave the program running with a closed log and drop what follows
+            continue
         signal.signal(signum, handler)
 
     def restore() -> None:

@@ -19,6 +19,7 @@ Robustness (a run killed mid-write, a copied file cut short, a flipped bit):
 from __future__ import annotations
 
 import struct
+import sys
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Metadata, Schema
 
 from .mcap_file import (CHUNK_HEAD, KNOWN_OPCODES, MESSAGE_HEAD, RECORD_ERRORS, RECORD_HEAD, U32,
-                        McapSource, chunk_header, decompress, parse_record, seconds)
+                        McapError, McapSource, chunk_header, decompress, parse_record, seconds)
 
 
 @dataclass
@@ -327,4 +328,64 @@ class RecordWalker:
         report.scanned = True
 
 
-__all__ = ["DamagedRegion", "RecordWalker", "RecoveryReport"]
+def repair(path: str | Path, out: str | Path) -> RecoveryReport:
+    """Copy every message that :class:`RecordWalker` recovers from ``path`` into a new, finished
+    MCAP file ``out`` (same header, schemas, channels, messages in file order, metadata), so that
+    any reader (``mcap.reader.make_reader``, rosbags, ``ros2 bag``) opens it; return the report.
+
+    For a log whose writer was killed (no summary, footer): ``python -m
+    turbswim_ros.io.mcap_recovery graph.mcap repaired.mcap``. ``out`` must not exist.
+    """
+    from mcap.writer import CompressionType, Writer
+
+    report = RecoveryReport(str(path), 0)
+    with McapSource(path) as source, open(out, "xb") as handle:
+        report.file_size = source.size
+        walker = RecordWalker(source, report)
+        writer = Writer(handle, compression=CompressionType.ZSTD)
+        writer.start(profile=source.header.profile, library=source.header.library)
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+
+        def copy(channel: Channel, schema: Schema | None, record: tuple) -> None:
+            if channel.id not in channel_ids:
+                if schema is not None and schema.id not in schema_ids:
+                    schema_ids[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                channel_ids[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding,
+                    schema_ids[schema.id] if schema is not None else 0, dict(channel.metadata))
+            _, sequence, log_time, publish_time, data = record
+            writer.add_message(channel_ids[channel.id], log_time, bytes(data), publish_time, sequence)
+
+        for _ in walker.walk(copy):
+            pass
+        for metadata in walker.metadata:
+            writer.add_metadata(metadata.name, dict(metadata.metadata))
+        writer.finish()
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m turbswim_ros.io.mcap_recovery DAMAGED.mcap REPAIRED.mcap``: :func:`repair`, one line."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m turbswim_ros.io.mcap_recovery",
+                                     description="Copy what is readable of an MCAP log (e.g. one whose "
+                                                 "writer was killed) into a new, finished file.")
+    parser.add_argument("damaged")
+    parser.add_argument("repaired")
+    args = parser.parse_args(argv)
+    try:
+        report = repair(args.damaged, args.repaired)
+    except (OSError, ValueError, McapError) as exc:
+        print(f"mcap_recovery: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.repaired}: {report.message()}")
+    return 0
+
+
+__all__ = ["DamagedRegion", "RecordWalker", "RecoveryReport", "main", "repair"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

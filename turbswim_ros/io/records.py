@@ -27,7 +27,7 @@ Conventions shared by every record:
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -196,12 +196,20 @@ def reference_record(flow: Any, reference: Mapping[str, float], tau_omega: float
 
 
 def shard_status_record(step: int, time: float, shard_id: int, num_shards: int, num_swimmers: int,
-                        state_changes: int, arrivals: int, dropped: int) -> dict[str, Any]:
-    """``ShardStatus``: cumulative counters of one shard up to iteration ``step``."""
+                        state_changes: int, arrivals: int, dropped: int = 0,
+                        rejected: Iterable[tuple[str, str, int]] = ()) -> dict[str, Any]:
+    """``ShardStatus``: cumulative counters of one shard up to iteration ``step``.
+
+    ``rejected``: ``(topic, reason, count)`` of the messages the shard refused
+    (``Rejections.rows()`` of :mod:`turbswim_ros.nodes.input_checks`; the engine has none).
+    """
+    rows = list(rejected)
     return {"header": header(time), "step": int(step), "shard_id": int(shard_id),
             "num_shards": int(num_shards), "num_swimmers": int(num_swimmers),
             "state_changes": int(state_changes), "arrivals": int(arrivals),
-            "dropped_messages": int(dropped)}
+            "dropped_messages": int(dropped),
+            "rejected_topic": [str(row[0]) for row in rows], "rejected_reason": [str(row[1]) for row in rows],
+            "rejected_count": np.array([int(row[2]) for row in rows], dtype=np.uint64)}
 
 
 SLICE_FULL = "full"

@@ -34,7 +34,7 @@ from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
 from ..core.iteration import FlowSide, RunClock, reference_scales
 from ..core.params import ParameterError
-from ..core.shard import shard_bounds
+from ..core.shard import GRADIENT_CONTROLLERS, shard_bounds
 from ..io.log_policy import LoggingPolicy
 from ..io.records import (clock_record, flow_diagnostics_record, parameters_record, reference_record,
                           vorticity_snapshot_record)
@@ -83,7 +83,7 @@ class FlowSolver(GraphNode):
         self.reference_publisher = self.create_publisher(FlowDiagnostics, topics.FLOW_REFERENCE,
                                                          latched_qos())
         self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
-        self.create_subscription(SampleRequest, topics.SAMPLE_REQUESTS, self.on_request, lockstep)
+        self.subscribe(SampleRequest, topics.SAMPLE_REQUESTS, self.on_request, lockstep)
 
         self.step = 0
         self.requests: dict[int, np.ndarray] = {}
@@ -129,7 +129,7 @@ class FlowSolver(GraphNode):
             if int(msg.shard_id) in self.requests:
                 raise Rejected("a second request of this shard for this step")
         except Rejected as exc:
-            self.drop(what, str(exc))
+            self.drop(what, str(exc), topics.SAMPLE_REQUESTS)
             return
         self.requests[int(msg.shard_id)] = positions.copy()
 
@@ -153,7 +153,8 @@ class FlowSolver(GraphNode):
                              (self.diagnostics_publisher, "the learner"),
                              (self.snapshot_publisher, "the learner")])
         self._wait_observers(self.sections["graph"]["clock_observers"])
-        side = FlowSide(flow, RunClock(self.end_time, self.max_steps))
+        gradient = self.sections["swimmers"]["controller"] in GRADIENT_CONTROLLERS   # e.g. surfing
+        side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient)
         while True:
             n = side.step
             if n == 1:
@@ -166,7 +167,7 @@ class FlowSolver(GraphNode):
                     samples = side.sample(self.requests[shard])
                 with self.timed("publish"):
                     record = flow_samples_record(n, start.time, start.dt, shard, samples, self.u_rms,
-                                                 self.omega_rms, start.final)
+                                                 self.omega_rms, start.final, self.dim)
                     self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
             with self.timed("diagnostics"):
                 self.clock_publisher.publish(fill(Clock(), clock_record(start.time)))
@@ -186,7 +187,7 @@ class FlowSolver(GraphNode):
                 break
         self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))     # the end, t_N
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
-                               f"{self.dropped} message(s) dropped; {self.timings()}")
+                               f"{self.closing_counts()}; {self.timings()}")
         self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,
                                                       self.snapshot_publisher])
 

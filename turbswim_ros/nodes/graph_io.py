@@ -97,10 +97,12 @@ def set_stamp(msg: Any, time: float) -> None:
 # ---------------------------------------------------------------------------- records
 # The per-step traffic of the graph, which the engine's log does not hold (it has no
 # messages between flow and shards); same conventions as turbswim_ros.io.records.
-def field_names(dim: int) -> list[str]:
-    """Columns of ``Flow.sample``: ``u_x, u_y(, u_z), omega_z`` (2D) or ``omega_x, omega_y, omega_z`` (3D)."""
+def field_names(dim: int, gradient: bool = False) -> list[str]:
+    """Columns of a sample: ``u_x, u_y(, u_z), omega_z`` (2D) or ``omega_x, omega_y, omega_z`` (3D),
+    then with ``gradient`` ``du_x/dx, du_x/dy, ...`` (row-major ∂u_i/∂x_j, :func:`~..core.shard.sample_width`)."""
     axes = "xyz"[:dim]
-    return [f"u_{a}" for a in axes] + (["omega_z"] if dim == 2 else [f"omega_{a}" for a in "xyz"])
+    names = [f"u_{a}" for a in axes] + (["omega_z"] if dim == 2 else [f"omega_{a}" for a in "xyz"])
+    return names + ([f"du_{i}/d{j}" for i in axes for j in axes] if gradient else [])
 
 
 def sample_request_record(step: int, time: float, shard_id: int, positions: np.ndarray) -> dict[str, Any]:
@@ -111,15 +113,16 @@ def sample_request_record(step: int, time: float, shard_id: int, positions: np.n
 
 
 def flow_samples_record(step: int, time: float, dt: float, shard_id: int, samples: np.ndarray,
-                        u_rms: float, omega_rms: float, final: bool) -> dict[str, Any]:
-    """``FlowSamples``: the flow at a shard's positions; ``u_rms``/``omega_rms`` are the reference
-    statistics that scale V_s, B and ω₀ (the same for every step of a run)."""
+                        u_rms: float, omega_rms: float, final: bool, dim: int) -> dict[str, Any]:
+    """``FlowSamples``: the flow at a shard's positions (``dim``-D; with the velocity gradient when
+    the samples have its columns); ``u_rms``/``omega_rms`` are the reference statistics that scale
+    V_s, B and ω₀ (the same for every step of a run)."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     num_fields = samples.shape[1]
-    dim = 2 if num_fields == 3 else 3
+    gradient = num_fields > dim + (1 if dim == 2 else 3)
     return {"header": header(time), "step": int(step), "time": float(time), "dt": float(dt),
             "shard_id": int(shard_id), "dimension": dim, "num_fields": int(num_fields),
-            "field_names": field_names(dim), "values": samples.reshape(-1),
+            "field_names": field_names(dim, gradient), "values": samples.reshape(-1),
             "u_rms": float(u_rms), "omega_rms": float(omega_rms), "final": bool(final)}
 
 
@@ -173,15 +176,14 @@ def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.nd
 
 
 def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int,
-                         num_fields: int) -> np.ndarray:
-    """The ``(3·count, num_fields)`` samples of a FlowSamples addressed to this shard at ``step``."""
+                         num_fields: int, dim: int) -> np.ndarray:
+    """The ``(3·count, num_fields)`` samples of a FlowSamples addressed to this ``dim``-D shard at ``step``."""
     if int(msg.shard_id) != shard_id:
         raise Rejected(f"shard_id {msg.shard_id}, this shard is {shard_id}")
     if int(msg.num_fields) != num_fields:
         raise Rejected(f"num_fields {msg.num_fields}, expected {num_fields}")
-    dim = 2 if num_fields == 3 else 3
     if int(msg.dimension) != dim:
-        raise Rejected(f"dimension {msg.dimension}, but {num_fields} fields are a {dim}D flow's")
+        raise Rejected(f"dimension {msg.dimension}, but this is a {dim}D flow's shard")
     if not (math.isfinite(msg.dt) and msg.dt > 0 and math.isfinite(msg.time)):
         raise Rejected(f"time {msg.time} / dt {msg.dt} not finite and positive")
     _length("values", msg.values, 3 * count * num_fields)
@@ -214,11 +216,14 @@ def control_from_message(msg: Any, *, shard_id: int, step: int, ids: np.ndarray,
         raise Rejected(f"shard_id {msg.shard_id}, this shard is {shard_id}")
     swimmer = ndarray_from_field(msg.swimmer_id, np.uint64)
     count = swimmer.size
-    _length("control_direction", msg.control_direction, count * dim)
-    directions = ndarray_from_field(msg.control_direction, np.float64, columns=dim)
     action = (ndarray_from_field(msg.action, np.int16).astype(np.int64) if len(msg.action)
               else np.full(count, -1, np.int64))
     _length("action", action, count)
+    if len(msg.control_direction) == 0 and count and (action >= 0).all():
+        directions = np.zeros((count, dim))         # all-discrete answer: no directions needed
+    else:
+        _length("control_direction", msg.control_direction, count * dim)
+        directions = ndarray_from_field(msg.control_direction, np.float64, columns=dim)
     rows = np.searchsorted(ids, swimmer)
     known = (rows < ids.size) & (ids[np.minimum(rows, ids.size - 1)] == swimmer) if ids.size else \
         np.zeros(count, bool)

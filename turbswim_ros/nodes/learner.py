@@ -13,7 +13,11 @@ iteration ``n + 1``. The learner comes from
 :func:`turbswim_ros.io.checkpoint.learner_for_run` (fresh with the engine's
 arbitration stream, ``-p resume:=<checkpoint>`` bitwise, or ``-p
 resume:=<run>.mcap [-p resume_time:=<t>]`` from a log's Q). Every accepted
-message is written through :class:`turbswim_ros.io.graph_log.GraphRecorder`
+message (checked first: :mod:`turbswim_ros.nodes.graph_io` for what enters Q,
+:mod:`turbswim_ros.nodes.input_checks` for the records only logged and
+``/clock``; refusals are counted per topic and reason, and the learner's and
+the shards' counts end up in the log's ``rejected_messages`` record) is
+written through :class:`turbswim_ros.io.graph_log.GraphRecorder`
 (the engine's logging policy) to ``<output_dir>/graph.mcap``; Q is
 checkpointed every ``graph.checkpoint_interval`` iterations and at exit; at
 the end the run folder gets the arrays and the summary made from the log
@@ -25,6 +29,7 @@ the end the run folder gets the arrays and the summary made from the log
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
@@ -49,9 +54,11 @@ from ..io.checkpoint import learner_for_run, save_checkpoint
 from ..io.engine_log import reference_parameters
 from ..io.graph_log import MCAP_NAME, GraphRecorder
 from ..io.log_policy import LoggingPolicy
+from ..io.cdr import peek_stamp_ns
 from ..io.records import nanoseconds_from_time, parameters_from_record, parameters_record, q_matrix_record
 from .graph_io import (Rejected, arrivals_from_message, diagnostics_from_message, fill, latched_qos,
                        lockstep_qos, q_qos, state_changes_from_message)
+from .input_checks import ClockMatcher, LoggedTopicChecks, rejected_record, rejections_from_status
 from .ros_params import NUM_SHARDS, OUTPUT_DIR, RESUME, RESUME_TIME, declare_node_parameter, declare_sections
 from .runner import GraphNode, StopFlag, node_main
 
@@ -68,7 +75,9 @@ class LearnerNode(GraphNode):
 
         Arrivals, StateChanges, QMatrix = interfaces.Arrivals, interfaces.StateChanges, interfaces.QMatrix
         FlowDiagnostics = interfaces.FlowDiagnostics
-        self._types = {"Arrivals": Arrivals, "StateChanges": StateChanges, "FlowDiagnostics": FlowDiagnostics}
+        self._types = {"Arrivals": Arrivals, "StateChanges": StateChanges, "FlowDiagnostics": FlowDiagnostics,
+                       "String": String, "Clock": Clock, "SwimmerStates": interfaces.SwimmerStates,
+                       "ShardStatus": interfaces.ShardStatus, "VorticitySnapshot": interfaces.VorticitySnapshot}
         self._QMatrix = QMatrix
         self.sections, self.given = declare_sections(self, SECTIONS)
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
@@ -101,9 +110,17 @@ class LearnerNode(GraphNode):
         if not (self.folder / "params.yaml").exists():
             run_folder.write_params(self.folder, self.sections)
         self.policy = LoggingPolicy.from_sections(run, graph)
+        self.checks = LoggedTopicChecks(self.policy, np.diff(self.bounds), self.sections["flow"]["dimension"])
+        self.clock_matcher = ClockMatcher()
+        self.shard_rejections: dict[int, dict[str, dict[str, int]]] = {}   # from each shard's last status
+        self.reference_seen = False
+        self.graph_nodes = {"flow_solver", NODE_NAME, self.get_name(), "naive_controller",
+                            *(f"swimmer_{k}" for k in range(self.num_shards))}
         self.recorder = GraphRecorder(self.folder, self.sections, self.policy, topics.type_of)
         self._encoder = MessageEncoder()
         self._closed = False
+        if graph["mcap_flush_interval"] and np.isfinite(graph["mcap_flush_interval"]):
+            self.create_timer(min(graph["mcap_flush_interval"], 1.0), self.recorder.flush_if_due)
 
         # The run as the learner knows it: scales from the reference statistics, the arrivals.
         self.duration = run["duration"]
@@ -124,11 +141,10 @@ class LearnerNode(GraphNode):
         self._subscribe(topics.FLOW_REFERENCE, FlowDiagnostics, latched, self.on_reference)
         self._subscribe(topics.PARAMETERS, String, latched_qos(depth=100), self.on_parameters)
         self._subscribe(topics.FLOW_DIAGNOSTICS, FlowDiagnostics, lockstep, self.on_diagnostics)
-        self._subscribe(topics.CLOCK, Clock, lockstep, lambda data: self.recorder.clock(topics.CLOCK, data))
-        for topic, msg_type in ((topics.VORTICITY_SNAPSHOT, interfaces.VorticitySnapshot),
-                                (topics.SWIMMER_STATES, interfaces.SwimmerStates),
-                                (topics.SHARD_STATUS, interfaces.ShardStatus)):
-            self._subscribe(topic, msg_type, lockstep, self._log_as_received(topic))
+        self._subscribe(topics.CLOCK, Clock, lockstep, self.on_clock)
+        self._subscribe(topics.VORTICITY_SNAPSHOT, interfaces.VorticitySnapshot, lockstep, self.on_snapshot)
+        self._subscribe(topics.SWIMMER_STATES, interfaces.SwimmerStates, lockstep, self.on_swimmer_states)
+        self._subscribe(topics.SHARD_STATUS, interfaces.ShardStatus, lockstep, self.on_shard_status)
         if graph["log_samples_interval"]:
             traffic = [(topics.SAMPLE_REQUESTS, interfaces.SampleRequest)]
             traffic += [(topics.flow_samples(k), interfaces.FlowSamples) for k in range(self.num_shards)]
@@ -138,7 +154,7 @@ class LearnerNode(GraphNode):
                 traffic += [(topics.control_action(k), interfaces.ControlAction) for k in range(self.num_shards)]
             for topic, msg_type in traffic:
                 self._subscribe(topic, msg_type, lockstep,
-                                lambda data, topic=topic: self.recorder.sample_traffic(topic, data))
+                                lambda data, topic=topic, kind=msg_type: self.on_traffic(topic, kind, data))
 
         self.parameters_publisher.publish(fill(String(), parameters_record(
             self.get_name(), {**self.sections, "num_shards": self.num_shards,
@@ -150,39 +166,39 @@ class LearnerNode(GraphNode):
 
     # -- subscriptions -----------------------------------------------------------
     def _subscribe(self, topic: str, msg_type: Any, qos: Any, callback: Callable[[bytes], None]) -> None:
+        """A raw subscription (the log keeps the bytes as received) that never crashes the node."""
         self.recorder.register(topic, qos)
-        self.create_subscription(msg_type, topic, self._guarded(topic, callback), qos, raw=True)
 
-    def _guarded(self, topic: str, callback: Callable[[bytes], None]) -> Callable[[bytes], None]:
-        """A raw callback that drops (and counts) a message it cannot read instead of crashing."""
-        def guarded(data: bytes) -> None:
-            try:
-                with self.timed("log"):
-                    callback(data)
-            except (Rejected, ProtocolError) as exc:
-                self.drop(f"message on {topic}", str(exc))
-            except Exception as exc:                  # deserialization of foreign bytes
-                self.drop(f"message on {topic}", f"unreadable ({type(exc).__name__}: {exc})")
-        return guarded
+        def timed(data: bytes) -> None:
+            with self.timed("log"):
+                callback(data)
+        self.subscribe(msg_type, topic, timed, qos, raw=True)
 
     @contextlib.contextmanager
-    def _checking(self, what: str) -> Iterator[None]:
+    def _checking(self, what: str, topic: str) -> Iterator[None]:
         """Drop (and count) the message ``what`` if a check in the block refuses it."""
         try:
             yield
         except (Rejected, ProtocolError) as exc:
-            self.drop(what, str(exc))
+            self.drop(what, str(exc), topic)
 
-    def _decode(self, data: bytes, kind: str) -> Any:
-        return deserialize_message(data, self._types[kind])
-
-    def _log_as_received(self, topic: str) -> Callable[[bytes], None]:
-        return lambda data: self.recorder.write(topic, data)
+    def _decode(self, data: bytes, kind: str | Any) -> Any:
+        """Deserialize ``data``; :class:`Rejected` ("unreadable") if it is not a ``kind``."""
+        msg_type = self._types[kind] if isinstance(kind, str) else kind
+        try:
+            return deserialize_message(data, msg_type)
+        except Exception as exc:              # rclpy raises RMWError (and others) on foreign bytes
+            raise Rejected(f"unreadable as {msg_type.__name__} ({type(exc).__name__}: {exc})") from None
 
     def on_reference(self, data: bytes) -> None:
         msg = self._decode(data, "FlowDiagnostics")
-        if not (np.isfinite(msg.omega_rms) and msg.omega_rms > 0 and np.isfinite(msg.u_rms) and msg.u_rms > 0):
-            raise Rejected(f"reference statistics omega_rms={msg.omega_rms}, u_rms={msg.u_rms} not positive")
+        if self.reference_seen:
+            raise Rejected("a second reference (the first one holds)")
+        if not (np.isfinite(msg.omega_rms) and msg.omega_rms > 0 and np.isfinite(msg.u_rms) and msg.u_rms > 0
+                and np.isfinite(msg.time) and msg.time >= 0):
+            raise Rejected(f"reference statistics omega_rms={msg.omega_rms}, u_rms={msg.u_rms}, "
+                           f"time={msg.time} not positive")
+        self.reference_seen = True
         self.tau_omega = 1.0 / float(msg.omega_rms)
         self.start_time = self.time = float(msg.time)
         self.recorder.set_reference(reference_parameters(msg.u_rms, msg.omega_rms, self.tau_omega,
@@ -191,32 +207,84 @@ class LearnerNode(GraphNode):
         self.recorder.write(topics.FLOW_REFERENCE, data)
 
     def on_parameters(self, data: bytes) -> None:
-        msg = deserialize_message(data, String)
+        msg = self._decode(data, "String")
         try:
-            self.recorder.node_parameters.update(parameters_from_record(msg.data))
+            record = parameters_from_record(msg.data)
         except (ValueError, yaml.YAMLError) as exc:
             raise Rejected(str(exc)) from None
+        if not record:
+            raise Rejected("a parameters message that names no node")
+        strangers = sorted(set(record) - self.graph_nodes)
+        if strangers:
+            raise Rejected(f"a parameters record of {strangers}, not a node of this graph "
+                           f"({sorted(self.graph_nodes)})")
+        known = set(record) & set(self.recorder.node_parameters)
+        if known:
+            raise Rejected(f"a second parameters record of {sorted(known)} (the first one holds)")
+        self.recorder.node_parameters.update(record)
         self.recorder.write(topics.PARAMETERS, data, self.recorder.start_ns)
 
     def on_diagnostics(self, data: bytes) -> None:
         step, values = diagnostics_from_message(self._decode(data, "FlowDiagnostics"))
+        self.checks.diagnostics(step, self.side.step)
         self.flow_diagnostics.append({"step": step, **values})
         self.recorder.write(topics.FLOW_DIAGNOSTICS, data)
+
+    def on_clock(self, data: bytes) -> None:
+        self._decode(data, "Clock")
+        self.clock_matcher.offer(peek_stamp_ns(data), data)
+        self._flush_clock()
+
+    def _flush_clock(self) -> None:
+        """Log, in order, the /clock messages that match an iteration's t_n; count the others."""
+        matcher = self.clock_matcher
+        for _, data in matcher.matched():
+            self.recorder.clock(topics.CLOCK, data)
+        self._drop_clocks(matcher.discarded)
+        matcher.discarded = 0
+
+    def _drop_clocks(self, count: int) -> None:
+        for _ in range(count):
+            self.drop(f"message on {topics.CLOCK}", "unmatched /clock (no iteration starts then)", topics.CLOCK)
+
+    def on_snapshot(self, data: bytes) -> None:
+        self.checks.snapshot(self._decode(data, "VorticitySnapshot"), self.side.step)
+        self.recorder.write(topics.VORTICITY_SNAPSHOT, data)
+
+    def on_swimmer_states(self, data: bytes) -> None:
+        self.checks.swimmer_states(self._decode(data, "SwimmerStates"), self.side.step)
+        self.recorder.write(topics.SWIMMER_STATES, data)
+
+    def on_shard_status(self, data: bytes) -> None:
+        msg = self._decode(data, "ShardStatus")
+        self.checks.shard_status(msg, self.side.step)
+        self.shard_rejections[int(msg.shard_id)] = rejections_from_status(msg)
+        self.recorder.write(topics.SHARD_STATUS, data)
+
+    def on_traffic(self, topic: str, msg_type: Any, data: bytes) -> None:
+        msg = self._decode(data, msg_type)
+        if self.policy.samples(int(msg.step)):
+            self.checks.sample_traffic(topic, msg, self.side.step)
+            self.recorder.sample_traffic(topic, data)
 
     def on_state_changes(self, data: bytes) -> None:
         msg = self._decode(data, "StateChanges")
         space = self.state_space
-        with self._checking(f"StateChanges(step {msg.step}, shard {msg.shard_id})"):
+        with self._checking(f"StateChanges(step {msg.step}, shard {msg.shard_id})", topics.STATE_CHANGES):
             changes = state_changes_from_message(msg, num_shards=self.num_shards, bounds=self.bounds,
                                                  num_states=space.num_states, num_actions=space.num_actions)
+            if not math.isfinite(msg.time) or msg.time < 0:
+                raise Rejected(f"time {msg.time} not finite and positive")
             self.side.add(ShardReport(int(msg.shard_id), int(msg.step), float(msg.time), changes,
                                       int(msg.num_arrivals), bool(msg.final)))
             self.recorder.write(topics.STATE_CHANGES, data)
+            self.clock_matcher.know(int(msg.step), nanoseconds_from_time(float(msg.time)), bool(msg.final))
+        self._flush_clock()
 
     def on_arrivals(self, data: bytes) -> None:
         msg = self._decode(data, "Arrivals")
         step, shard = int(msg.step), int(msg.shard_id)
-        with self._checking(f"Arrivals(step {step}, shard {shard})"):
+        with self._checking(f"Arrivals(step {step}, shard {shard})", topics.ARRIVALS):
             batch = arrivals_from_message(msg, num_shards=self.num_shards, bounds=self.bounds)
             self.side.arrivals.check(step, shard, batch, latest_step=self.side.step + 1)
             self.side.arrivals.add(step, shard, batch)
@@ -233,7 +301,7 @@ class LearnerNode(GraphNode):
                                      merged.arrival_time)
         for step, shard, reason in self.side.arrivals.rejected:
             self.arrival_bytes.pop((step, shard), None)
-            self.drop(f"Arrivals(step {step}, shard {shard})", reason)
+            self.drop(f"Arrivals(step {step}, shard {shard})", reason, topics.ARRIVALS)
         self.side.arrivals.rejected.clear()
 
     # -- Q -----------------------------------------------------------------------
@@ -284,8 +352,9 @@ class LearnerNode(GraphNode):
                         timeout=min(self.timeout_s, 10.0))
         self.recorder.end_clock(steps)
         self.spin_for(0.3)                    # the last status, states and clock messages
+        self._drop_clocks(self.clock_matcher.leftover())
         self.get_logger().info(f"done: {n + 1} steps, Q version {self.learner.version}, "
-                               f"{len(self.arrivals)} arrivals, {self.dropped} message(s) dropped; "
+                               f"{len(self.arrivals)} arrivals, {self.closing_counts()}; "
                                f"{self.timings()}")
 
     def _progress(self, steps: int, final: bool) -> None:
@@ -301,12 +370,18 @@ class LearnerNode(GraphNode):
             self.last_checkpoint_version = self.learner.version
 
     # -- the end -------------------------------------------------------------------
+    def rejection_counts(self) -> dict[str, dict[str, dict[str, int]]]:
+        """``{node: {topic: {reason: n}}}``: the learner's own and each shard's (from its last ShardStatus)."""
+        parts = {f"swimmer_{k}": counts for k, counts in sorted(self.shard_rejections.items())}
+        parts[self.get_name()] = self.rejections.as_dict()
+        return parts
+
     def close(self) -> None:
         """Finish the MCAP file, checkpoint Q, write the outputs and summary (idempotent; on signals too)."""
         if self._closed:
             return
         self._closed = True
-        self.recorder.close()
+        self.recorder.close(rejected=rejected_record(self.rejection_counts()))
         self._checkpoint()
         run_folder.write_run_outputs(self.folder, self.arrivals, self.learner, self.flow_diagnostics)
         from ..report.run_report import write_report

@@ -46,8 +46,8 @@ class NaiveController(GraphNode):
         self.action_publishers = [self.create_publisher(ControlAction, topics.control_action(k), lockstep)
                                   for k in range(self.num_shards)]
         self.observation_subscriptions = [
-            self.create_subscription(ControlObservation, topics.control_observation(k),
-                                     self._answer(k), lockstep) for k in range(self.num_shards)]
+            self.subscribe(ControlObservation, topics.control_observation(k), self._answer(k), lockstep)
+            for k in range(self.num_shards)]
         self.create_publisher(String, topics.PARAMETERS, latched_qos()).publish(fill(String(), parameters_record(
             self.get_name(), {**sections, "num_shards": self.num_shards})))
         self.answered = 0
@@ -58,7 +58,7 @@ class NaiveController(GraphNode):
         def callback(msg: Any) -> None:
             if int(msg.shard_id) != shard or len(msg.target_direction) != len(msg.swimmer_id) * msg.dimension:
                 self.drop(f"ControlObservation(step {msg.step}, shard {msg.shard_id})",
-                          "wrong shard or array lengths")
+                          "wrong shard or array lengths", topics.control_observation(shard))
                 return
             out = self._ControlAction(step=msg.step, shard_id=msg.shard_id)
             out.header = msg.header
@@ -80,7 +80,8 @@ class NaiveController(GraphNode):
                 last_seen = wallclock.monotonic()
             elif wallclock.monotonic() - last_seen > 1.0:
                 break
-        self.get_logger().info(f"every shard has left: {self.answered} observation(s) answered")
+        self.get_logger().info(f"every shard has left: {self.answered} observation(s) answered, "
+                               f"{self.closing_counts()}")
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,6 +15,12 @@ node stops at a safe point (the learner finishes its MCAP file there, never
 in the middle of a record). A second signal raises ``KeyboardInterrupt`` at
 once.
 
+Input from outside (:meth:`GraphNode.subscribe`): every subscription is raw
+and its callback guarded, so bytes that do not deserialize and messages a
+check refuses are counted per topic and reason
+(:class:`~turbswim_ros.nodes.input_checks.Rejections`, the node's closing line)
+and never raised: no message can crash a node.
+
 Exit status (``launch_graph`` reports it): 0 done or stopped by a signal,
 1 runtime error (timeout, lost peer), 2 invalid parameter (the message names
 the parameter and its allowed range).
@@ -38,14 +44,19 @@ from typing import Any, Callable, Iterable, Sequence
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from ..core.iteration import ProtocolError
 from ..core.params import ParameterError
 from ..lifetime import die_with_parent, guard_exit
+from .graph_io import Rejected
+from .input_checks import Rejections
 
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_PARAMETER = 2
 
 _POLL_S = 0.05
+READER_DEPTH = 1000
+"""Least history depth of every subscription (:meth:`GraphNode.subscribe`)."""
 
 
 
@@ -81,7 +92,7 @@ class GraphNode(Node):
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
         self.timeout_s = 60.0
-        self.dropped = 0
+        self.rejections = Rejections()
         self.seconds: dict[str, float] = {"wait": 0.0}    # wall time per activity (see timings())
 
     # -- waiting -------------------------------------------------------
@@ -154,12 +165,54 @@ class GraphNode(Node):
             except Exception:                   # a peer that already left: nothing to deliver
                 pass
 
-    # -- dropped input -------------------------------------------------
-    def drop(self, what: str, reason: str) -> None:
-        """Count and log a message from outside that is dropped (never raised)."""
-        self.dropped += 1
+    # -- input from outside ------------------------------------------------
+    def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None], qos: Any, *,
+                  raw: bool = False) -> Any:
+        """A subscription whose callback can never crash the node.
+
+        The subscription is raw: the callback's argument is deserialized here
+        (``raw=True``: the callback gets the bytes), so foreign bytes that do not
+        deserialize, and any refusal by the callback (:class:`Rejected`,
+        ``ProtocolError``, or another exception on absurd contents), are counted
+        in :attr:`rejections` under ``topic`` and logged, never raised. The
+        reader keeps at least :data:`READER_DEPTH` messages.
+        """
+        from rclpy.qos import QoSProfile
+        from rclpy.serialization import deserialize_message
+
+        # A deep reader history: a burst of foreign messages must not push the real one out of a
+        # KEEP_LAST(1) history before it is taken (durability, reliability: as given).
+        qos = QoSProfile(history=qos.history, depth=max(qos.depth, READER_DEPTH),
+                         reliability=qos.reliability, durability=qos.durability)
+
+        def guarded(data: bytes) -> None:
+            try:
+                msg = data if raw else deserialize_message(data, msg_type)
+            except Exception as exc:                  # foreign bytes: rclpy raises RMWError etc.
+                self.drop(f"message on {topic}", f"unreadable ({type(exc).__name__}: {exc})", topic)
+                return
+            try:
+                callback(msg)
+            except (Rejected, ProtocolError) as exc:
+                self.drop(f"message on {topic}", str(exc), topic)
+            except Exception as exc:                  # contents no check foresaw: refuse, say what
+                self.drop(f"message on {topic}", f"invalid ({type(exc).__name__}: {exc})", topic)
+        return self.create_subscription(msg_type, topic, guarded, qos, raw=True)
+
+    @property
+    def dropped(self) -> int:
+        """Messages refused so far (all topics, all reasons)."""
+        return self.rejections.total
+
+    def drop(self, what: str, reason: str, topic: str) -> None:
+        """Count (per topic and reason) and log a message from outside that is refused (never raised)."""
+        self.rejections.count(topic, reason)
         if self.dropped <= 20 or self.dropped % 100 == 0:
             self.get_logger().warning(f"dropped {what}: {reason} ({self.dropped} dropped so far)")
+
+    def closing_counts(self) -> str:
+        """``N message(s) dropped (rejected: topic: reason n, ...)`` for the node's closing line."""
+        return f"{self.dropped} message(s) dropped (rejected: {self.rejections.text()})"
 
     def close(self) -> None:
         """Release what the node holds (subclasses extend)."""

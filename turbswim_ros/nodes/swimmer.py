@@ -33,8 +33,8 @@ from std_msgs.msg import String
 
 from .. import topics
 from ..core.engine import split_seeds
-from ..core.params import Parameter, ParameterError
-from ..core.shard import SwimmerShard
+from ..core.params import ParameterError
+from ..core.shard import SwimmerShard, sample_width
 from ..core.states import state_space as make_state_space
 from ..core.grid import BOX_LENGTH
 from ..core.iteration import IterationStart, ShardReport
@@ -44,7 +44,7 @@ from ..io.records import (arrivals_record, parameters_record, shard_status_recor
 from .graph_io import (Rejected, control_from_message, control_observation_record, fill, latched_qos,
                        lockstep_qos, q_from_message, q_qos, sample_request_record, samples_from_message)
 from .ros_params import NUM_SHARDS, SHARD_ID, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, node_main
+from .runner import GraphError, GraphNode, StopFlag, node_main
 
 NODE_NAME = "swimmer"
 SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
@@ -74,7 +74,7 @@ class Swimmer(GraphNode):
         self.controller = self.sections["swimmers"]["controller"]
         flow = self.sections["flow"]
         self.dim, self.length = flow["dimension"], BOX_LENGTH
-        self.num_fields = self.dim + (1 if self.dim == 2 else 3)
+        self.num_fields = sample_width(self.dim, self.controller)   # u, ω (, ∇u for surfing)
         self.state_space = make_state_space(self.dim, **self.sections["states"])
         self.seed = split_seeds(self.sections["run"]["seed"])["swimmers"]
         self.shard: SwimmerShard | None = None      # built when the reference statistics arrive
@@ -87,16 +87,16 @@ class Swimmer(GraphNode):
         self.states_publisher = self.create_publisher(SwimmerStates, topics.SWIMMER_STATES, lockstep)
         self.status_publisher = self.create_publisher(ShardStatus, topics.SHARD_STATUS, lockstep)
         self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
-        self.samples_subscription = self.create_subscription(FlowSamples, topics.flow_samples(k),
-                                                             self.on_samples, lockstep)
-        self.q_subscription = self.create_subscription(QMatrix, topics.Q_MATRIX, self.on_q, q_qos())
-        self.create_subscription(FlowDiagnostics, topics.FLOW_REFERENCE, self.on_reference, latched_qos())
+        self.samples_subscription = self.subscribe(FlowSamples, topics.flow_samples(k), self.on_samples,
+                                                   lockstep)
+        self.q_subscription = self.subscribe(QMatrix, topics.Q_MATRIX, self.on_q, q_qos())
+        self.subscribe(FlowDiagnostics, topics.FLOW_REFERENCE, self.on_reference, latched_qos())
         self.external = self.controller == "external"
         if self.external:
             self.observation_publisher = self.create_publisher(ControlObservation,
                                                                topics.control_observation(k), lockstep)
-            self.action_subscription = self.create_subscription(ControlAction, topics.control_action(k),
-                                                                self.on_action, lockstep)
+            self.action_subscription = self.subscribe(ControlAction, topics.control_action(k),
+                                                      self.on_action, lockstep)
 
         self.step = 0
         self.reference: Any = None
@@ -114,10 +114,13 @@ class Swimmer(GraphNode):
     # -- input ---------------------------------------------------------------
     def on_reference(self, msg: Any) -> None:
         if not (np.isfinite(msg.u_rms) and np.isfinite(msg.omega_rms) and msg.u_rms > 0 and msg.omega_rms > 0):
-            self.drop("reference statistics", f"u_rms={msg.u_rms}, omega_rms={msg.omega_rms} not positive")
+            self.drop("reference statistics", f"u_rms={msg.u_rms}, omega_rms={msg.omega_rms} not positive",
+                      topics.FLOW_REFERENCE)
             return
-        if self.reference is None:
-            self.reference = msg
+        if self.reference is not None:
+            self.drop("reference statistics", "a second reference (the first one holds)", topics.FLOW_REFERENCE)
+            return
+        self.reference = msg
 
     def on_samples(self, msg: Any) -> None:
         what = f"FlowSamples(step {msg.step}, shard {msg.shard_id})"
@@ -127,9 +130,9 @@ class Swimmer(GraphNode):
             if self.samples is not None and int(msg.step) == self.step:
                 raise Rejected("a second FlowSamples for this step")
             samples_from_message(msg, shard_id=self.shard_id, step=self.step,
-                                 count=self.shard.num_local, num_fields=self.num_fields)
+                                 count=self.shard.num_local, num_fields=self.num_fields, dim=self.dim)
         except Rejected as exc:
-            self.drop(what, str(exc))
+            self.drop(what, str(exc), topics.flow_samples(self.shard_id))
             return
         self.samples = msg
 
@@ -141,8 +144,13 @@ class Swimmer(GraphNode):
                                num_actions=self.state_space.num_actions)
             if self.q_base is not None and version < self.q_base + self.step:
                 raise Rejected(f"stale version; this shard is at step {self.step}")
+            if self.q_base is not None and version > self.q_base + self.step + 1:
+                raise Rejected(f"future version; this shard is at step {self.step} (needs version "
+                               f"{self.q_base + self.step}, the learner is at most one ahead)")
+            if version in self.q_versions:
+                raise Rejected("a second QMatrix of this version (the first one holds)")
         except Rejected as exc:
-            self.drop(what, str(exc))
+            self.drop(what, str(exc), topics.Q_MATRIX)
             return
         if self.q_base is None:
             self.q_base = version
@@ -160,7 +168,7 @@ class Swimmer(GraphNode):
                 raise Rejected(f"no observation awaits an answer (shard at step {self.step})")
             self.action = action
         except Rejected as exc:
-            self.drop(what, str(exc))
+            self.drop(what, str(exc), topics.control_action(self.shard_id))
 
     # -- start-up --------------------------------------------------------------
     def _start(self) -> None:
@@ -183,7 +191,11 @@ class Swimmer(GraphNode):
         if self.external:
             endpoints += [(self.observation_publisher, "an external controller"),
                           (self.action_subscription, "an external controller")]
+            self.get_logger().info(f"waiting for the external controller on "
+                                   f"{topics.control_action(self.shard_id)} (graph.timeout_s)")
         self.wait_matched(endpoints)
+        if self.external:
+            self.get_logger().info(f"controller: {', '.join(self._controllers())}")
         self.get_logger().info(
             f"shard {self.shard_id}/{self.num_shards}: {self.shard.num_local} smart + "
             f"{self.shard.num_local} naive swimmers (ids {self.shard.master.ids[:1].tolist()}..), "
@@ -241,14 +253,24 @@ class Swimmer(GraphNode):
                 break
             self.step = n + 1
         self.get_logger().info(f"done: {self.step + 1} steps, {self.reported_arrivals} arrivals, "
-                               f"{self.dropped} message(s) dropped, {self.control_timeouts} control timeout(s); "
+                               f"{self.control_timeouts} control timeout(s), {self.closing_counts()}; "
                                f"{self.timings()}")
         self.wait_all_acked([self.changes_publisher, self.arrivals_publisher, self.status_publisher,
                              self.states_publisher])
 
 
+    def _controllers(self) -> list[str]:
+        """The nodes publishing ControlAction for this shard; more than one is an error (they race)."""
+        infos = self.get_publishers_info_by_topic(topics.control_action(self.shard_id))
+        names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        if len(names) > 1:
+            raise GraphError(f"{len(names)} controllers publish on {topics.control_action(self.shard_id)}: "
+                             f"{', '.join(names)}; one controller per shard (their answers would race)")
+        return names
+
     def _external_control(self, result: Any, n: int) -> None:
         """Publish the observation, wait for the controller's answer (bounded), impose it."""
+        self._controllers()
         shard = self.shard
         self.action, self.awaiting_action = None, True
         self.observation_publisher.publish(fill(self._msg["observation"](),
@@ -267,20 +289,12 @@ class Swimmer(GraphNode):
                     f"{shard.num_local} swimmers ({self.control_timeouts} timeout(s) so far)")
             return
         rows, directions, actions = self.action
-        control = shard.master.control.copy()           # ô = T̂ for swimmers the answer leaves out
-        by_action = actions >= 0
-        control[rows[~by_action]] = directions[~by_action]
-        if by_action.any():
-            obs = result.observation
-            chosen = rows[by_action]
-            control[chosen] = self.state_space.control_direction(
-                actions[by_action], obs.target_direction[chosen], obs.vorticity[chosen])
-        shard.set_control_directions(control)
+        shard.apply_control(rows, actions, directions)      # ô = T̂ for swimmers the answer leaves out
 
     def _publish_status(self, n: int, time: float) -> None:
         self.status_publisher.publish(fill(self._msg["status"](), shard_status_record(
             n, time, self.shard_id, self.num_shards, 3 * self.shard.num_local, self.reported_changes,
-            self.reported_arrivals, self.dropped)))
+            self.reported_arrivals, self.dropped, self.rejections.rows())))
 
 
 def main(args: Sequence[str] | None = None) -> int:

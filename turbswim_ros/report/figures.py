@@ -10,9 +10,11 @@ Verma, Bec, Pandit) and drawn from the log alone:
   naive (dashed), Δ = 10 τ_Ω (Fig. "Learning statistics" (a), Fig. 3D (a));
 * :func:`control_map` - the greedy action of every state over time as a
   coloured raster (Fig. "Learning statistics" (b)): 12 × 4 in 2D, 13 × 6 in 3D;
-* :func:`arrival_time_distribution` - P^>(T) of both populations, log-linear,
-  with the fitted exponential tail, and the collapse P^>(T/⟨T⟩) on exp(−x)
-  (Fig. "Tail" and its inset);
+* :func:`arrival_time_distribution` - P^>(T) of both populations, log-linear:
+  the Kaplan–Meier estimate of the trips released in the steady window (trips
+  in flight at the end censored) with its 95 % Greenwood (log–log) band and
+  the censored exponential tail fit, and the collapse P^>(T/⟨T⟩) on exp(−x)
+  with ⟨T⟩ the Kaplan–Meier mean (Fig. "Tail" and its inset);
 * :func:`vorticity_swimmers` - a vorticity snapshot with the swimmers and
   targets (Fig. "Trap" (b)) beside a few master/slave trajectory pairs;
 * :func:`flow_diagnostics` - u_rms, ω_rms and R_λ over time, and E(k) with a
@@ -35,8 +37,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..core.statistics import (MASTER, NAIVE, SLAVE, ccdf, collapse, fit_exponential_tail,
-                               steady_state_mean, windowed_mean_arrival_time)
+from ..core.statistics import MASTER, NAIVE, SLAVE, steady_state_mean, windowed_mean_arrival_time
+from ..core.survival import kaplan_meier, km_mean
 from .rundata import RunData, SwimmerSnapshot, VorticityField
 
 #: Okabe & Ito (2008) colour-blind-safe palette.
@@ -171,7 +173,7 @@ def learning_curve(run: RunData, path: Path, *, delta_tau: float = 10.0,
         mean = steady_state_mean(arrival, T, t_steady)
         if math.isfinite(mean):
             ax.axhline(mean / tau, color=colour, ls=":", lw=1.0,
-                       label=rf"{name}: $\langle T\rangle$ = {mean / tau:.2f} $\tau_\Omega$ (steady window)")
+                       label=rf"{name}: window mean {mean / tau:.2f} $\tau_\Omega$ (censored trips excluded)")
         top = max(top, float(np.nanmax(curve / tau)) if np.isfinite(curve).any() else 0.0)
     x = (times - start) / tau
     ax.plot(x, x + delta / tau, color="0.55", lw=1.0, ls="-.",
@@ -233,52 +235,59 @@ def control_map(run: RunData, path: Path) -> dict[str, Any]:
 
 
 def arrival_time_distribution(run: RunData, path: Path, *, steady_from: float = 0.5) -> dict[str, Any]:
-    """P^>(T) of smart and naive swimmers (steady window) with exponential tails, and the collapse."""
+    """P^>(T) of smart and naive swimmers: Kaplan–Meier of the trips released in the steady window
+    (in-flight trips censored) with its Greenwood band and censored exponential tail; the collapse."""
     tau = _tau(run)
     t_steady = run.steady_state_start(steady_from)
     samples = []
     for code, name, colour, style in POPULATIONS:
-        arrival, T = run.population(code)
-        T = T[arrival >= t_steady]
-        if T.size >= 3:
-            samples.append((name, colour, style, T))
+        trips = run.trips(code).started_in(t_steady) if run.num_swimmers else None
+        if trips is not None and int(trips.observed.sum()) >= 3:
+            samples.append((name, colour, style, trips))
     if not samples:
-        raise NotEnoughData("fewer than 3 arrivals of either population in the steady window")
+        raise NotEnoughData("fewer than 3 arrivals of trips released in the steady window, or no "
+                            "swimmers.num_swimmers in the log")
     fig = _figure(10.0, 4.2)
     left, right = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     fits: dict[str, Any] = {}
-    for name, colour, style, T in samples:
-        x, P = ccdf(T)
-        left.semilogy(x / tau, P, color=colour, ls=style, label=f"{name} ({T.size} arrivals)")
+    lowest, top = 1.0, 5.0
+    for name, colour, style, trips in samples:
+        curve = kaplan_meier(trips)
+        low, high = curve.band(0.95)
+        x = np.concatenate([[0.0], curve.time]) / tau
+        left.step(x, np.concatenate([[1.0], curve.survival]), where="post", color=colour, ls=style,
+                  label=f"{name} ({curve.count_events} arrivals, {curve.count - curve.count_events} in flight)")
+        left.fill_between(x, np.concatenate([[1.0], low]), np.concatenate([[1.0], high]), step="post",
+                          color=colour, alpha=0.2, lw=0)
+        positive = curve.survival[curve.survival > 0]
+        lowest = min(lowest, float(positive[-1]) if positive.size else lowest)
         try:
-            fit = fit_exponential_tail(T)
+            mean, fit = km_mean(trips)
         except ValueError:
-            fit = None
-        if fit is not None:
-            fits[name] = fit
-            grid = np.linspace(fit["fit_start"], fit["fit_end"], 50)
-            left.semilogy(grid / tau, fit["amplitude"] * np.exp(-fit["rate"] * grid), color=colour,
-                          ls=":", lw=1.4, alpha=0.9,
-                          label=rf"{name} tail fit $\propto e^{{-T/\tau}}$, $\tau$ = "
-                                rf"{fit['tau'] / tau:.2f} $\tau_\Omega$")
-        xc, Pc = ccdf(collapse(T))
-        right.semilogy(xc, Pc, color=colour, ls=style, label=name)
-    top = max(float(np.max(collapse(T))) for _, _, _, T in samples)
+            continue
+        fits[name] = {**fit, "km_mean": mean.value}
+        grid = np.linspace(fit["fit_start"], max(curve.last_time, fit["fit_start"] + 3 * fit["tau"]), 50)
+        left.semilogy(grid / tau, fit["amplitude"] * np.exp(-(grid - fit["fit_start"]) / fit["tau"]),
+                      color=colour, ls=":", lw=1.4, alpha=0.9,
+                      label=rf"{name} tail $\propto e^{{-T/\tau}}$, $\tau$ = {fit['tau'] / tau:.2f} $\tau_\Omega$")
+        right.step(np.concatenate([[0.0], curve.time]) / mean.value, np.concatenate([[1.0], curve.survival]),
+                   where="post", color=colour, ls=style, label=name)
+        top = max(top, curve.last_time / mean.value)
     guide = np.linspace(0.0, top, 100)
     right.semilogy(guide, np.exp(-guide), color="black", ls=":", lw=1.2, label=r"$e^{-x}$")
+    left.set_yscale("log")
     left.set_xlabel(r"arrival time $T/\tau_\Omega$")
-    left.set_ylabel(r"$P^>(T)$")
+    left.set_ylabel(r"$P^>(T)$ (Kaplan–Meier, 95 % Greenwood band)")
     left.set_title(r"Complementary distribution of arrival times")
-    left.legend(loc="lower left")
-    right.set_xlabel(r"$T/\langle T\rangle$")
+    left.legend(loc="lower left", fontsize=8)
+    right.set_xlabel(r"$T/\langle T\rangle$ ($\langle T\rangle$: Kaplan–Meier mean)")
     right.set_ylabel(r"$P^>(T/\langle T\rangle)$")
     right.set_title(r"Collapse: $P^> \sim \exp(-T/\langle T\rangle)$")
     right.legend(loc="lower left")
-    lowest = min(1.0 / T.size for _, _, _, T in samples)
     for ax in (left, right):
         ax.set_ylim(0.5 * lowest, 1.3)
-    fig.suptitle(rf"Arrivals after t = {(t_steady - run.start_time) / tau:.3g} $\tau_\Omega$ "
-                 "(steady window)", fontsize=10)
+    fig.suptitle(rf"Trips released after t = {(t_steady - run.start_time) / tau:.3g} $\tau_\Omega$ "
+                 "(steady window); trips in flight at the end censored", fontsize=10)
     _save(fig, path)
     return {"tail_fits": fits}
 

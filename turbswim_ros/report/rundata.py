@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import topics
 from ..core.statistics import MASTER, NAIVE, ArrivalLog, control_map_history
+from ..core.survival import Trips, fleet_trips
 from ..io.mcap_read import McapDecodeError, McapError, McapLog, RecoveryReport, metadata_values
 from ..io.engine_log import REFERENCE_NODE
 from ..io.records import parameters_from_record, time_from_stamp
@@ -163,6 +164,30 @@ class RunData:
         times, T = self.arrivals.of_population(code)
         order = np.argsort(times, kind="stable")
         return times[order], T[order]
+
+    @property
+    def num_swimmers(self) -> int | None:
+        """Swimmers per population (``swimmers.num_swimmers``); ``None`` if the parameters do not say."""
+        value = self.parameters.get("swimmers", {}).get("num_swimmers")
+        return int(value) if isinstance(value, (int, float)) and value >= 1 else None
+
+    def trips(self, code: int) -> Trips:
+        """Every trip of population ``code``: its arrivals, and one trip per swimmer in flight at the end.
+
+        Swimmers are released at :attr:`start_time` (a run resumed from a Q
+        checkpoint or log releases them afresh too) and re-released one step
+        after each arrival; the in-flight trips are censored at
+        :attr:`end_time`, the file's last time (t_N of the final ``/clock``, or
+        the last good time of a damaged file, where arrivals lost in damaged
+        chunks make some censored trips look older than they are).
+        """
+        if self.num_swimmers is None:
+            raise ValueError("the log's parameters do not give swimmers.num_swimmers: "
+                             "the trips in flight at the end are unknown")
+        mask = self.arrivals.population == code
+        return fleet_trips(self.arrivals.swimmer_id[mask], self.arrivals.release_time[mask],
+                           self.arrivals.arrival_time[mask], self.num_swimmers, self.start_time,
+                           self.end_time)
 
     @property
     def smart(self) -> tuple[np.ndarray, np.ndarray]:

@@ -1,12 +1,28 @@
 """The numbers of a run from its log: ⟨T⟩ smart and naive, their ratio, the control map, the flow.
 
-⟨T⟩ of a strategy is the paper's ⟨T|t→∞,Δ⟩: the mean travel time of the
-arrivals in the steady window, from ``start + steady_from·(end − start)`` to the
-end of the log (``steady_from`` = 0.5 by default: the second half of the run),
-with a Student-t 95 % confidence interval
-(:func:`~turbswim_ros.core.statistics.mean_with_confidence`) and the number of
-arrivals it rests on. The ratio ⟨T⟩_smart/⟨T⟩_naive < 1 means the learnt
-strategy beats the naive one. The control map is the greedy action of each
+⟨T⟩ of a strategy is the paper's ⟨T|t→∞,Δ⟩ over the steady window, from
+``start + steady_from·(end − start)`` to the end of the log (``steady_from`` =
+0.5 by default: the second half of the run), given by four estimators
+(``estimators`` of each population, :data:`ESTIMATORS`; :mod:`turbswim_ros.core.survival`):
+
+- ``window_mean``: the mean T of the window's arrivals, censored trips
+  excluded (biased low for slow strategies), Student-t interval; it is also
+  the legacy ``mean_T``/``ci95`` fields and ``ratio_smart_over_naive``;
+- ``kaplan_meier``: the Kaplan–Meier mean of the trips *released* in the
+  window, the trips in flight at the end as censored, completed by an
+  exponential tail (Greenwood + tail interval);
+- ``restricted_mean``: ∫_0^h Ŝ, the mean of min(T, h), h = half the window or
+  the longest trip observed if shorter (``restricted_horizon_tau_omega``);
+- ``rate_based``: Little's law N Δ / A − δ over the window (interval from the
+  per-swimmer counts).
+
+Those intervals treat trips (or swimmers) as independent. Where the window
+holds at least :data:`MIN_BLOCKS` blocks (≥ 10 τ_Ω and ≥ 5 arrival
+correlation times each), a block bootstrap over time blocks, drawn the same
+for both populations, gives ``block_interval`` of each estimator and of each
+ratio smart/naive (``ratios``); otherwise the ratio's interval is the delta
+method from the two within-run intervals, labelled so. The ratio < 1 means the
+learnt strategy beats the naive one. The control map is the greedy action of each
 state in the last logged Q matrix; the flow statistics are time means (and
 standard deviations) of the logged diagnostics.
 
@@ -23,6 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..core import survival
 from ..core.statistics import (MASTER, NAIVE, fit_exponential_tail, last_control_map_change,
                                mean_with_confidence)
 from ..io.records import plain
@@ -68,6 +85,155 @@ def population_summary(run: RunData, code: int, t_start: float, confidence: floa
     return out
 
 
+ESTIMATORS = {
+    "window_mean": "window mean, censored trips excluded",
+    "kaplan_meier": "Kaplan–Meier mean (in-flight trips censored) + exponential tail",
+    "restricted_mean": "restricted mean ∫_0^h P^>(T) dT (h: half the window, at most the longest trip)",
+    "rate_based": "rate-based, Little's law N·Δ/arrivals",
+}
+"""The estimators of ⟨T⟩ in a summary: key → what it is (the label the tables print)."""
+MIN_BLOCKS = 5
+BOOTSTRAP_REPLICATES = 1000
+BOOTSTRAP_SEED = 20200316   # fixed: a summary is a function of its log
+
+
+def _entry(estimate: survival.Estimate, tau: float) -> dict[str, Any]:
+    """An estimate in units of τ_Ω, as the summary writes it."""
+    e = estimate.scaled(tau)
+    return {"value_over_tau": e.value, "interval_over_tau": [e.low, e.high], "interval_method": e.method,
+            "count": e.count}
+
+
+def _population_estimators(run: RunData, code: int, t_start: float, confidence: float) -> dict[str, Any]:
+    """The four estimators of one population and what the block bootstrap needs (private keys ``_``)."""
+    tau, end = run.tau_omega, run.end_time
+    arrival, T = run.population(code)
+    late = arrival >= t_start
+    out: dict[str, Any] = {}
+    if late.sum() >= 2:
+        out["window_mean"] = survival.Estimate(*mean_with_confidence(T[late], confidence), int(late.sum()),
+                                               "Student t over arrivals")
+    mask = run.arrivals.population == code
+    ids, arrived = run.arrivals.swimmer_id[mask], run.arrivals.arrival_time[mask]
+    delay = survival.restart_delay(ids, run.arrivals.release_time[mask], arrived)
+    trips = run.trips(code).started_in(t_start)
+    censoring = {"trips": len(trips), "censored": int(np.sum(~trips.observed)),
+                 "censored_fraction": trips.censored_fraction, "restart_delay": delay}
+    try:
+        km, fit = survival.km_mean(trips, confidence)
+        out["kaplan_meier"] = km
+        censoring["tail"] = {"tau_over_tau_omega": fit["tau"] / tau, "fit_start_over_tau": fit["fit_start"] / tau,
+                             "survival_at_fit_start": fit["amplitude"], "n_tail": fit["n_tail"]}
+    except ValueError as exc:
+        censoring["kaplan_meier_skipped"] = str(exc)
+    horizon = min(0.5 * (end - t_start), survival.kaplan_meier(trips).last_time) if len(trips) else 0.0
+    if horizon > 0:
+        out["restricted_mean"] = survival.restricted_mean(trips, horizon, confidence)
+    out["rate_based"] = survival.rate_based_mean(arrived, ids, run.num_swimmers, t_start, end, delay, confidence)
+    return {"estimates": out, "censoring": censoring, "horizon": horizon, "_trips": trips, "_delay": delay,
+            "_arrivals": (arrival[late], T[late]), "_fit_start": fit["fit_start"] if "kaplan_meier" in out else None}
+
+
+def _replicates(p: dict[str, Any], name: str, counts: np.ndarray, t0: float, t1: float,
+                num_swimmers: int) -> np.ndarray | None:
+    """Block-bootstrap replicates of estimator ``name`` of one population (None if it has no value)."""
+    if name not in p["estimates"]:
+        return None
+    K = counts.shape[1]
+    arrival, T = p["_arrivals"]
+    if name == "window_mean":
+        return survival.window_mean_replicates(counts, survival.block_index(arrival, t0, t1, K), T)
+    if name == "rate_based":
+        return survival.rate_replicates(counts, survival.block_index(arrival, t0, t1, K), num_swimmers,
+                                        t1 - t0, p["_delay"])
+    trips = p["_trips"]
+    blocks = survival.block_index(trips.start, t0, t1, K)
+    if name == "kaplan_meier":
+        return survival.km_replicates(counts, blocks, trips, p["_fit_start"])
+    return survival.km_replicates(counts, blocks, trips, p["horizon"], tail=False)
+
+
+def estimator_summary(run: RunData, t_start: float, confidence: float = 0.95,
+                      n_bootstrap: int = BOOTSTRAP_REPLICATES) -> dict[str, Any]:
+    """Every estimator of ⟨T⟩ for smart and naive swimmers, their ratios and the block bootstrap."""
+    if run.num_swimmers is None:
+        return {"skipped": "the log's parameters do not give swimmers.num_swimmers"}
+    tau, end = run.tau_omega, run.end_time
+    pops = {"smart": _population_estimators(run, MASTER, t_start, confidence),
+            "naive": _population_estimators(run, NAIVE, t_start, confidence)}
+    length = survival.block_length([p["_arrivals"][0] for p in pops.values()], t_start, end, tau)
+    n_blocks = int((end - t_start) // length) if length > 0 else 0
+    boot: dict[str, Any] = {"blocks": n_blocks, "block_length_tau_omega": length / tau,
+                            "replicates": n_bootstrap, "seed": BOOTSTRAP_SEED}
+    counts = None
+    if n_blocks >= MIN_BLOCKS:
+        counts = survival.block_counts(n_blocks, n_bootstrap, np.random.default_rng(BOOTSTRAP_SEED))
+    else:
+        boot["skipped"] = f"the window holds {n_blocks} blocks of {length / tau:.3g} τ_Ω (< {MIN_BLOCKS})"
+    out: dict[str, Any] = {"labels": dict(ESTIMATORS), "block_bootstrap": boot, "ratios": {},
+                           "restricted_horizon_tau_omega": {k: p["horizon"] / tau for k, p in pops.items()}}
+    for name, p in pops.items():
+        out[name] = {"censoring": p["censoring"]}
+    for key in ESTIMATORS:
+        reps = {}
+        for name, p in pops.items():
+            estimate = p["estimates"].get(key)
+            if estimate is None:
+                out[name][key] = None
+                continue
+            entry = _entry(estimate, tau)
+            if counts is not None:
+                reps[name] = _replicates(p, key, counts, t_start, end, run.num_swimmers)
+                b = survival.percentile_interval(reps[name], estimate.value, confidence, n_blocks).scaled(tau)
+                entry["block_interval_over_tau"] = [b.low, b.high]
+            out[name][key] = entry
+        out["ratios"][key] = _ratio(pops["smart"]["estimates"].get(key), pops["naive"]["estimates"].get(key),
+                                    reps, confidence, n_blocks)
+    return out
+
+
+def _ratio(smart: survival.Estimate | None, naive: survival.Estimate | None, reps: dict[str, np.ndarray],
+           confidence: float, n_blocks: int) -> dict[str, Any] | None:
+    """smart/naive with the block-bootstrap interval, or the delta method on independent log estimates."""
+    if smart is None or naive is None or not naive.value > 0:
+        return None
+    value = smart.value / naive.value
+    if len(reps) == 2:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = survival.percentile_interval(reps["smart"] / reps["naive"], value, confidence, n_blocks)
+        return {"value": value, "interval": [r.low, r.high], "interval_method": r.method}
+    z = survival.normal_quantile(confidence)
+    rel = [(e.high - e.low) / (2 * z * e.value) if e.value > 0 else math.nan for e in (smart, naive)]
+    half = z * math.hypot(*rel)
+    return {"value": value, "interval": [value * math.exp(-half), value * math.exp(half)],
+            "interval_method": "delta method, populations independent (within-run intervals)"}
+
+
+def _float(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def estimator_columns(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The Kaplan–Meier and rate-based numbers of a summary's ``estimators`` as flat columns
+    (``smart_km_T``, ``ratio_km_low``, ...; what a sweep's table copies), empty if it has none."""
+    est = summary.get("estimators") or {}
+    if "ratios" not in est:
+        return {}
+    out: dict[str, Any] = {}
+    for name in ("smart", "naive"):
+        km = est[name].get("kaplan_meier") or {}
+        low, high = km.get("interval_over_tau") or (None, None)
+        out.update({f"{name}_km_T": _float(km.get("value_over_tau")), f"{name}_km_ci_low": _float(low),
+                    f"{name}_km_ci_high": _float(high),
+                    f"{name}_rate_T": _float((est[name].get("rate_based") or {}).get("value_over_tau"))})
+    ratio = est["ratios"].get("kaplan_meier") or {}
+    low, high = ratio.get("interval") or (None, None)
+    out.update(ratio_km=_float(ratio.get("value")), ratio_km_low=_float(low), ratio_km_high=_float(high),
+               ratio_km_interval=str(ratio.get("interval_method", "")),
+               ratio_rate=_float((est["ratios"].get("rate_based") or {}).get("value")))
+    return out
+
+
 def flow_summary(run: RunData) -> dict[str, Any]:
     """Time mean, standard deviation and last value of each logged flow diagnostic."""
     d = run.diagnostics
@@ -110,6 +276,7 @@ def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) ->
     smart = population_summary(run, MASTER, t_start)
     naive = population_summary(run, NAIVE, t_start)
     ratio = smart["mean_T"] / naive["mean_T"] if naive["mean_T"] and naive["mean_T"] > 0 else math.nan
+    smart["mean_T_estimator"] = naive["mean_T_estimator"] = ESTIMATORS["window_mean"]
     summary: dict[str, Any] = {
         "file": str(run.path),
         "complete": bool(run.complete),
@@ -126,6 +293,7 @@ def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) ->
         "steady_state_from_tau_omega": (t_start - run.start_time) / tau,
         "smart": smart, "naive": naive,
         "ratio_smart_over_naive": ratio,
+        "estimators": estimator_summary(run, t_start),
         "control_map": control_map_summary(run),
         "flow": flow_summary(run),
         "counts": {"arrivals": len(run.arrivals), "state_changes": run.state_changes,
@@ -134,6 +302,8 @@ def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) ->
                    "vorticity_snapshots": len(run.vorticity),
                    "swimmer_state_records": len(run.swimmer_states)},
         "topics": dict(run.topic_counts),
+        # messages the graph refused: {"total": n, "<node> <topic> <reason>": n} (logged when n > 0)
+        "rejected_messages": run.parameters.get("rejected_messages", {"total": 0}),
     }
     if figures is not None:
         summary["figures"] = {name: Path(p).name for name, p in figures.made.items()}
@@ -178,7 +348,8 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
                      f"{_number(row['mean_T_over_tau'])} | [{_number(low)}, {_number(high)}] | "
                      f"{_number(tail)} |")
     lines += ["", f"**⟨T⟩ smart / ⟨T⟩ naive = {_number(summary['ratio_smart_over_naive'])}** "
-              "(below 1: the learnt strategy is faster)", ""]
+              "(window mean; below 1: the learnt strategy is faster)", ""]
+    lines += estimator_markdown(summary.get("estimators") or {})
     cmap = summary["control_map"]
     if cmap:
         lines += ["## Final control map", "",
@@ -210,6 +381,39 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _interval(values: Any) -> str:
+    return "–" if not values else f"[{_number(values[0])}, {_number(values[1])}]"
+
+
+def estimator_markdown(estimators: Mapping[str, Any]) -> list[str]:
+    """The table of the four estimators of ⟨T⟩/τ_Ω with both intervals, and the ratios."""
+    if not estimators or "skipped" in estimators:
+        return [f"Censoring-aware estimators not computed: {estimators.get('skipped', 'no data')}.", ""]
+    boot = estimators["block_bootstrap"]
+    lines = ["## ⟨T⟩ by estimator (censoring)", "",
+             f"Trips in flight at the end are censored (smart {estimators['smart']['censoring']['censored']} "
+             f"of {estimators['smart']['censoring']['trips']} trips released in the window, naive "
+             f"{estimators['naive']['censoring']['censored']} of {estimators['naive']['censoring']['trips']}); "
+             "restricted mean to h = " + " / ".join(f"{_number(h, 1)}" for h in
+                                                 estimators["restricted_horizon_tau_omega"].values())
+             + " τ_Ω (smart / naive). "
+             + (f"Block bootstrap: {boot['blocks']} blocks of {_number(boot['block_length_tau_omega'], 1)} τ_Ω, "
+                f"{boot['replicates']} replicates." if "skipped" not in boot
+                else f"No block bootstrap: {boot['skipped']}."), "",
+             "| estimator | smart ⟨T⟩/τ_Ω | within-run 95 % | block 95 % | naive ⟨T⟩/τ_Ω | within-run 95 % "
+             "| block 95 % | smart / naive | 95 % (how) |", "|---|---|---|---|---|---|---|---|---|"]
+    for key, label in estimators["labels"].items():
+        cells = []
+        for name in ("smart", "naive"):
+            e = estimators[name].get(key) or {}
+            cells += [_number(e.get("value_over_tau")), _interval(e.get("interval_over_tau")),
+                      _interval(e.get("block_interval_over_tau"))]
+        r = estimators["ratios"].get(key) or {}
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {_number(r.get('value'))} | "
+                     f"{_interval(r.get('interval'))} ({r.get('interval_method', '–')}) |")
+    return lines + [""]
+
+
 def write_summary(summary: Mapping[str, Any], out: str | Path) -> tuple[Path, Path]:
     """Write ``summary.json`` and ``summary.md`` into ``out``; return both paths."""
     out = Path(out)
@@ -221,5 +425,6 @@ def write_summary(summary: Mapping[str, Any], out: str | Path) -> tuple[Path, Pa
     return json_path, md_path
 
 
-__all__ = ["FLOW_KEYS", "control_map_summary", "flow_summary", "population_summary", "summarize",
-           "summary_markdown", "write_summary"]
+__all__ = ["ESTIMATORS", "FLOW_KEYS", "control_map_summary", "estimator_columns", "estimator_markdown",
+           "estimator_summary", "flow_summary", "population_summary", "summarize", "summary_markdown",
+           "write_summary"]

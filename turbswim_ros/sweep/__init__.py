@@ -3,8 +3,12 @@
 - :mod:`.grid` — the sweep file (grid, training length, measurement window,
   resolution, swimmers, runner, processes), validated with the core's
   parameter declarations; one run file per point.
-- :mod:`.runner` — every point in its own process and run folder, up to N at
-  once, skipping completed points, resumable after an interruption.
+- :mod:`.runner` — the driver: every pending point one Dask task, progress,
+  stop; skipping completed points, resumable after an interruption.
+- :mod:`.cluster` — where the tasks run: an embedded LocalCluster (default),
+  an existing scheduler, or Slurm through dask-jobqueue.
+- :mod:`.task` — the task on a worker: the point's process, watched and stopped.
+- :mod:`.point` — a point's folder, process, summary and completed marker.
 - :mod:`.aggregate` — the points' summaries, seed statistics, Markdown/CSV tables.
 - :mod:`.figure` — ⟨T⟩/τ_Ω against Ṽ_s per B̃, smart solid against naive dotted,
   with the CCDF inset.

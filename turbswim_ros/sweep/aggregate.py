@@ -1,24 +1,28 @@
 """Aggregation of a sweep: every point's summary, the seed statistics per (Ṽ_s, B̃), table and figure.
 
-Each completed point folder holds ``summary.json`` (made from its MCAP log:
-⟨T⟩ of smart and naive swimmers over the measurement window, with a
-Student-t 95 % interval over the window's arrivals) and ``point.json`` (its
-grid values). :func:`collect_points` reads them as :class:`PointRow` s,
-copying the numbers unchanged, and :func:`group_points` combines the seeds
-of one (variant, B̃, Ṽ_s):
+Each completed point folder holds ``summary.json`` (⟨T⟩ of smart and naive
+swimmers over the measurement window by several estimators, from its MCAP log:
+:mod:`turbswim_ros.report.summary`) and ``point.json`` (its grid values).
+:func:`collect_points` reads them as :class:`PointRow` s, copying unchanged the
+window mean (``smart_T``, ``naive_T``, ``ratio``: the window's arrivals,
+censored trips excluded, Student-t interval), the Kaplan–Meier mean (``*_km_*``:
+trips in flight at the end censored; ``ratio_km`` with the run's block-bootstrap
+interval where the window holds enough blocks, named in ``ratio_km_interval``)
+and the rate-based ⟨T⟩ (``*_rate_T``, ``ratio_rate``); older summaries leave
+the last two NaN. :func:`group_points` combines the seeds of one (variant, B̃, Ṽ_s):
 
-- the estimate is the mean over seeds of the per-seed ⟨T⟩/τ_Ω;
-- its error bar is the standard error of the seed means,
-  ``std(ddof=1)/sqrt(n_seeds)``: the spread that a new seed (a new flow
-  realisation of the forcing and swimmer releases *and* a new learning
-  history) would show, which the within-run interval ignores;
-- the within-run interval is also given, combined over seeds as
-  ``sqrt(Σ h_i²)/n`` (h_i the per-run 95 % half-widths): the uncertainty of
-  the mean if the seeds' runs were independent samples of one process;
-- the ratio ⟨T⟩_smart/⟨T⟩_naive is the mean of the per-seed ratios (smart and
-  naive swimmers of one run share the flow, so the ratio is a paired
-  comparison), with a Student-t 95 % interval over seeds. The verdict says
-  ``smart faster`` / ``naive faster`` only when that interval excludes 1.
+- each estimate is the mean over seeds of the per-seed ⟨T⟩/τ_Ω, with the
+  standard error of the seed means, ``std(ddof=1)/sqrt(n_seeds)``: the spread
+  a new seed (new flow, releases *and* learning history) would show, which a
+  within-run interval ignores; the window mean's within-run 95 % half-widths
+  are also combined over seeds as ``sqrt(Σ h_i²)/n``;
+- the ratios ⟨T⟩_smart/⟨T⟩_naive are means of the per-seed ratios (a paired
+  comparison: both populations share the flow), with Student-t 95 %
+  intervals over seeds. The verdict (:func:`verdict`, its ``verdict_basis``)
+  rests on the Kaplan–Meier ratio (the window mean's for old summaries):
+  ``smart faster`` / ``naive faster`` only when its interval over ≥ 2 seeds
+  excludes 1; one seed speaks only through its block bootstrap, else
+  ``1 seed: no verdict``.
 
 :func:`aggregate` writes ``points.csv``, ``table.csv``, ``table.md``,
 ``aggregate.json`` and the figure(s) of :mod:`.figure`.
@@ -30,13 +34,13 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 from ..io.run_folder import write_table
-from ..report.summary import finite_json
+from ..core.statistics import t_interval
+from ..report.summary import estimator_columns, finite_json
 from .grid import DEFAULT_VARIANT, Sweep, read_sweep_file
 from .runner import MARKER, META_FILE
 
@@ -70,6 +74,20 @@ class PointRow:
     control_map_settled_tau: float = math.nan
     folder: str = ""
     log: str = ""
+    # censoring-aware estimators of the summary (NaN in summaries made without them)
+    smart_km_T: float = math.nan
+    smart_km_ci_low: float = math.nan
+    smart_km_ci_high: float = math.nan
+    naive_km_T: float = math.nan
+    naive_km_ci_low: float = math.nan
+    naive_km_ci_high: float = math.nan
+    smart_rate_T: float = math.nan
+    naive_rate_T: float = math.nan
+    ratio_km: float = math.nan
+    ratio_km_low: float = math.nan
+    ratio_km_high: float = math.nan
+    ratio_km_interval: str = ""
+    ratio_rate: float = math.nan
 
 
 @dataclass
@@ -98,6 +116,16 @@ class GroupRow:
     wall_s: float
     verdict: str
     seed_ratios: list[float] = field(default_factory=list)
+    smart_km_T: float = math.nan
+    smart_km_T_se: float = math.nan
+    naive_km_T: float = math.nan
+    naive_km_T_se: float = math.nan
+    ratio_km: float = math.nan
+    ratio_km_ci_low: float = math.nan
+    ratio_km_ci_high: float = math.nan
+    ratio_rate: float = math.nan
+    verdict_basis: str = ""
+    seed_km_ratios: list[float] = field(default_factory=list)
 
 
 def _num(value: Any) -> float:
@@ -129,7 +157,7 @@ def read_point(folder: Path) -> PointRow | None:
         start_time=_num(summary.get("start_time", 0.0)),
         control_map="".join(str(a) for a in cmap.get("actions", [])),
         control_map_settled_tau=_num(cmap.get("unchanged_since_tau_omega")),
-        folder=str(folder), log=str(marker.get("log", "")))
+        folder=str(folder), log=str(marker.get("log", "")), **estimator_columns(summary))
 
 
 def collect_points(folder: str | Path, names: Iterable[str] | None = None) -> tuple[list[PointRow], list[str]]:
@@ -172,30 +200,26 @@ def seed_statistics(values: Sequence[float], half_widths: Sequence[float] | None
     return {"mean": mean, "se": se, "within": within, "n": n}
 
 
-def t_interval(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float]:
-    """Student-t interval of the mean over seeds (NaN with fewer than two finite values)."""
-    v = np.asarray(values, dtype=np.float64)
-    v = v[np.isfinite(v)]
-    if v.size < 2:
-        return math.nan, math.nan
-    half = scipy_stats.t.ppf(0.5 + confidence / 2, v.size - 1) * np.std(v, ddof=1) / math.sqrt(v.size)
-    return float(np.mean(v) - half), float(np.mean(v) + half)
+def verdict(rows: Sequence[PointRow], ratio_low: float, ratio_high: float,
+            basis: str = "Kaplan–Meier") -> str:
+    """``smart faster`` / ``naive faster`` when the ratio's interval excludes 1, else ``not resolved``.
 
-
-def verdict(rows: Sequence[PointRow], ratio_low: float, ratio_high: float) -> str:
-    """``smart faster`` / ``naive faster`` when the evidence excludes equality, else ``not resolved``."""
-    if len(rows) >= 2 and math.isfinite(ratio_low):
-        if ratio_high < 1.0:
-            return "smart faster"
-        if ratio_low > 1.0:
-            return "naive faster"
-        return "not resolved"
-    if len(rows) == 1:   # one seed: only the within-run intervals can speak
+    With ≥ 2 seeds the interval is the Student-t interval over seeds. With one
+    seed only a block-bootstrap interval of that run speaks (one run's i.i.d.
+    interval ignores the flow's correlations): without it, ``1 seed: no verdict``.
+    """
+    if len(rows) == 1:
         r = rows[0]
-        if r.smart_ci_high < r.naive_ci_low:
-            return "smart faster (1 seed)"
-        if r.naive_ci_high < r.smart_ci_low:
-            return "naive faster (1 seed)"
+        if basis != "Kaplan–Meier" or not r.ratio_km_interval.startswith("block bootstrap"):
+            return "1 seed: no verdict"
+        ratio_low, ratio_high = r.ratio_km_low, r.ratio_km_high
+    if not (math.isfinite(ratio_low) and math.isfinite(ratio_high)):
+        return "not resolved"
+    suffix = " (1 seed, block bootstrap)" if len(rows) == 1 else ""
+    if ratio_high < 1.0:
+        return "smart faster" + suffix
+    if ratio_low > 1.0:
+        return "naive faster" + suffix
     return "not resolved"
 
 
@@ -213,7 +237,14 @@ def group_points(rows: Sequence[PointRow]) -> list[GroupRow]:
                                 [(r.naive_ci_high - r.naive_ci_low) / 2 for r in members])
         ratios = [r.ratio for r in members]
         ratio = seed_statistics(ratios)
-        low, high = t_interval(ratios)
+        _, low, high = t_interval(ratios)
+        km_ratios = [r.ratio_km for r in members]
+        _, km_low, km_high = t_interval(km_ratios)
+        has_km = all(math.isfinite(v) for v in km_ratios)
+        basis = "Kaplan–Meier" if has_km else "window mean"
+        judged = (km_low, km_high) if has_km else (low, high)
+        smart_km = seed_statistics([r.smart_km_T for r in members])
+        naive_km = seed_statistics([r.naive_km_T for r in members])
         out.append(GroupRow(
             variant=variant, reorientation_ratio=b, swim_speed_ratio=vs, n_seeds=len(members),
             seeds=" ".join(str(r.seed) for r in members),
@@ -223,8 +254,13 @@ def group_points(rows: Sequence[PointRow]) -> list[GroupRow]:
             smart_arrivals=sum(r.smart_arrivals for r in members),
             naive_arrivals=sum(r.naive_arrivals for r in members),
             training_tau=members[0].training_tau, measurement_tau=members[0].measurement_tau,
-            wall_s=float(np.mean([r.wall_s for r in members])), verdict=verdict(members, low, high),
-            seed_ratios=ratios))
+            wall_s=float(np.mean([r.wall_s for r in members])), verdict=verdict(members, *judged, basis),
+            seed_ratios=ratios, smart_km_T=smart_km["mean"], smart_km_T_se=smart_km["se"],
+            naive_km_T=naive_km["mean"], naive_km_T_se=naive_km["se"],
+            ratio_km=seed_statistics(km_ratios)["mean"], ratio_km_ci_low=km_low, ratio_km_ci_high=km_high,
+            ratio_rate=seed_statistics([r.ratio_rate for r in members])["mean"], seed_km_ratios=km_ratios,
+            verdict_basis=(f"{basis} ratio, t over {len(members)} seeds" if len(members) > 1
+                           else f"{basis} ratio, " + (members[0].ratio_km_interval or "no interval"))))
     return out
 
 
@@ -323,31 +359,48 @@ def table_markdown(groups: Sequence[GroupRow], rows: Sequence[PointRow], missing
                    title: str = "Sweep") -> str:
     """The grouped table (seed statistics) and the per-point table, as Markdown."""
     lines = [f"# {title}: ⟨T⟩/τ_Ω of smart and naive swimmers", "",
-             "⟨T⟩ is measured over each run's measurement window; values are means over seeds "
-             "± the standard error of the seed means, with the within-run 95 % half-width combined "
-             "over seeds in parentheses. The ratio is the mean per-seed ⟨T⟩_smart/⟨T⟩_naive with its "
-             "Student-t 95 % interval over seeds; the verdict needs that interval to exclude 1.", "",
-             "| variant | B̃ | Ṽ_s | seeds | ⟨T⟩_smart/τ_Ω | ⟨T⟩_naive/τ_Ω | ratio | ratio 95 % (seeds) "
-             "| arrivals smart / naive | training / window τ_Ω | wall s/point | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Two estimators of ⟨T⟩ over each run's measurement window: **KM**, the Kaplan–Meier mean of "
+             "the trips released in the window with the trips still in flight at the end censored "
+             "(exponential tail beyond the fit start), and **window mean**, the mean over the window's "
+             "arrivals with censored trips excluded (biased low where trips are long). **rate** is Little's "
+             "law N·Δ/arrivals. Values are means over seeds ± the standard error of the seed means (window "
+             "mean: the within-run 95 % half-width combined over seeds in parentheses). Ratios are means "
+             "of per-seed ⟨T⟩_smart/⟨T⟩_naive, with the Student-t 95 % interval over seeds. The verdict "
+             "needs the KM ratio's interval to exclude 1: over seeds, or for one seed the run's block "
+             "bootstrap (time blocks ≥ 10 τ_Ω); a single run's i.i.d. interval gives no verdict.", "",
+             "| variant | B̃ | Ṽ_s | seeds | KM ⟨T⟩_smart/τ_Ω | KM ⟨T⟩_naive/τ_Ω | KM ratio | KM ratio 95 % "
+             "| window mean smart | window mean naive | window-mean ratio [95 % seeds] | rate ratio "
+             "| arrivals smart / naive | training / window τ_Ω | wall s/point | verdict (basis) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for g in groups:
         lines.append(
             f"| {g.variant} | {g.reorientation_ratio:g} | {g.swim_speed_ratio:g} | {g.seeds} | "
+            f"{_pm(g.smart_km_T, g.smart_km_T_se, math.nan)} | {_pm(g.naive_km_T, g.naive_km_T_se, math.nan)} | "
+            f"{_f(g.ratio_km, 3)} | [{_f(g.ratio_km_ci_low, 3)}, {_f(g.ratio_km_ci_high, 3)}] | "
             f"{_pm(g.smart_T, g.smart_T_se, g.smart_T_within)} | {_pm(g.naive_T, g.naive_T_se, g.naive_T_within)} | "
-            f"{_f(g.ratio, 3)} | [{_f(g.ratio_ci_low, 3)}, {_f(g.ratio_ci_high, 3)}] | "
+            f"{_f(g.ratio, 3)} [{_f(g.ratio_ci_low, 3)}, {_f(g.ratio_ci_high, 3)}] | {_f(g.ratio_rate, 3)} | "
             f"{g.smart_arrivals} / {g.naive_arrivals} | {g.training_tau:g} / {g.measurement_tau:g} | "
-            f"{g.wall_s:.0f} | {g.verdict} |")
+            f"{g.wall_s:.0f} | {g.verdict} ({g.verdict_basis}) |")
     lines += ["", "## Every point", "",
-              "Control map: the greedy action of each state (0 T̂, 1 −T̂, 2 T̂⊥, 3 −T̂⊥ in 2D) in the "
-              "order of the state labels of summary.md; 'settled' is when it last changed.", "",
-              "| point | seed | ⟨T⟩_smart/τ_Ω [95 %] | ⟨T⟩_naive/τ_Ω [95 %] | ratio | arrivals smart / naive "
-              "| simulated τ_Ω | control map (settled τ_Ω) | wall s |", "|---|---|---|---|---|---|---|---|---|"]
+              "KM and window mean as above, each with its within-run 95 % interval (Greenwood + tail; "
+              "Student t over arrivals). The KM ratio's interval is the run's block bootstrap where the "
+              "window holds ≥ 5 blocks. Control map: the greedy action of each state (0 T̂, 1 −T̂, 2 T̂⊥, "
+              "3 −T̂⊥ in 2D) in the order of the state labels of summary.md; 'settled' is when it last "
+              "changed.", "",
+              "| point | seed | KM smart [95 %] | KM naive [95 %] | KM ratio [95 %] | window mean smart [95 %] "
+              "| window mean naive [95 %] | window-mean ratio | rate smart / naive | arrivals smart / naive "
+              "| simulated τ_Ω | control map (settled τ_Ω) | wall s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r.variant, r.reorientation_ratio, r.swim_speed_ratio, r.seed)):
         lines.append(
-            f"| {r.name} | {r.seed} | {_f(r.smart_T)} [{_f(r.smart_ci_low)}, {_f(r.smart_ci_high)}] | "
+            f"| {r.name} | {r.seed} | {_f(r.smart_km_T)} [{_f(r.smart_km_ci_low)}, {_f(r.smart_km_ci_high)}] | "
+            f"{_f(r.naive_km_T)} [{_f(r.naive_km_ci_low)}, {_f(r.naive_km_ci_high)}] | "
+            f"{_f(r.ratio_km, 3)} [{_f(r.ratio_km_low, 3)}, {_f(r.ratio_km_high, 3)}] | "
+            f"{_f(r.smart_T)} [{_f(r.smart_ci_low)}, {_f(r.smart_ci_high)}] | "
             f"{_f(r.naive_T)} [{_f(r.naive_ci_low)}, {_f(r.naive_ci_high)}] | {_f(r.ratio, 3)} | "
-            f"{r.smart_arrivals} / {r.naive_arrivals} | {_f(r.simulated_tau, 1)} | "
-            f"`{r.control_map or '–'}` ({_f(max(r.control_map_settled_tau, 0.0), 0)}) | {r.wall_s:.0f} |")
+            f"{_f(r.smart_rate_T)} / {_f(r.naive_rate_T)} | {r.smart_arrivals} / {r.naive_arrivals} | "
+            f"{_f(r.simulated_tau, 1)} | `{r.control_map or '–'}` ({_f(max(r.control_map_settled_tau, 0.0), 0)}) "
+            f"| {r.wall_s:.0f} |")
     if missing:
         lines += ["", f"Not completed ({len(missing)}): " + ", ".join(missing)]
     return "\n".join(lines) + "\n"
@@ -433,5 +486,5 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
 
 
 __all__ = ["Aggregate", "GroupRow", "PointRow", "aggregate", "collect_points", "group_points", "inset_data", "learning_data",
-           "read_point", "resolve_target", "seed_statistics", "t_interval", "table_markdown", "verdict",
+           "read_point", "resolve_target", "seed_statistics", "table_markdown", "verdict",
            "window_travel_times", "write_csv"]

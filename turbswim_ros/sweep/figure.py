@@ -2,17 +2,19 @@
 
 Panel (a), as in the paper: ⟨T⟩/τ_Ω against Ṽ_s, one colour per B̃,
 adversarial Q-learning (smart) as solid lines with filled markers, the
-naive strategy as dotted lines with open markers. Error bars: the standard
-error of the seed means (thick, capped); the within-run 95 % half-width
-combined over seeds (thin, lighter) is drawn beside it, so a reader sees
-whether the seed-to-seed spread or the finite number of arrivals dominates.
+naive strategy as dotted lines with open markers. ⟨T⟩ is the Kaplan–Meier
+mean (trips in flight at the end censored) when every group has it, with
+the window mean (censored trips excluded) as thin faint lines beside it;
+otherwise (older summaries) the window mean alone, with its within-run 95 %
+half-width combined over seeds (thin, lighter) beside the standard error of
+the seed means (thick, capped). The title of the panel names the estimator.
 The inset is P^>(T) of one point (all its seeds' measurement-window
-arrivals pooled), log-linear, smart solid and naive dotted, as the paper's
+arrivals pooled, censored trips excluded), log-linear, smart solid and naive dotted, as the paper's
 inset showing the exponential tail.
 
 Panel (b), which the paper does not have, makes the comparison explicit:
-the per-seed ratio ⟨T⟩_smart/⟨T⟩_naive (small dots) and its mean with the
-Student-t 95 % interval over seeds, against 1.
+the per-seed ratio ⟨T⟩_smart/⟨T⟩_naive of the same estimator (small dots)
+and its mean with the Student-t 95 % interval over seeds, against 1.
 
 matplotlib is imported lazily, with a bare :class:`~matplotlib.figure.Figure`
 on the Agg canvas (no pyplot, no global state), the report's style and the
@@ -49,6 +51,8 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
 
     path = Path(path)
     b_values = sorted({g.reorientation_ratio for g in groups})
+    key = "_km" if groups and all(math.isfinite(g.smart_km_T) and math.isfinite(g.naive_km_T) for g in groups) else ""
+    what = ("⟨T⟩ Kaplan–Meier (thin: window mean)" if key else "⟨T⟩ window mean, censored trips excluded")
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(11.0, 4.6))
         FigureCanvasAgg(fig)
@@ -60,10 +64,13 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
             vs = np.array([g.swim_speed_ratio for g in rows])
             span = (vs.max() - vs.min()) if vs.size > 1 else 1.0
             for name, style, marker, face, shift in (("smart", "-", "o", colour, -1), ("naive", ":", "s", "white", 1)):
-                mean = _finite([getattr(g, f"{name}_T") for g in rows])
-                se = _finite([getattr(g, f"{name}_T_se") for g in rows])
-                within = _finite([getattr(g, f"{name}_T_within") for g in rows])
+                mean = _finite([getattr(g, f"{name}{key}_T") for g in rows])
+                se = _finite([getattr(g, f"{name}{key}_T_se") for g in rows])
+                within = _finite([getattr(g, f"{name}_T_within") if not key else math.nan for g in rows])
                 x = vs + shift * 0.006 * span + offsets[k] * span
+                if key:   # the window mean beside it, thin: how far censoring moved it
+                    ax.plot(x, _finite([getattr(g, f"{name}_T") for g in rows]), style, color=colour,
+                            marker=marker, markersize=3, markerfacecolor=face, lw=0.8, alpha=0.4, zorder=1)
                 label = f"B̃ = {b:g}, {'adversarial Q (smart)' if name == 'smart' else 'naive'}"
                 ax.plot(x, mean, style, color=colour, marker=marker, markerfacecolor=face,
                         markeredgecolor=colour, label=label, zorder=3)
@@ -73,9 +80,9 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
                 if np.any(np.isfinite(within)):
                     ax.errorbar(x + 0.004 * span, mean, yerr=within, fmt="none", ecolor=colour, alpha=0.45,
                                 elinewidth=0.9, capsize=2, zorder=1)
-            ratio = _finite([g.ratio for g in rows])
-            low = _finite([g.ratio_ci_low for g in rows])
-            high = _finite([g.ratio_ci_high for g in rows])
+            ratio = _finite([getattr(g, f"ratio{key}") for g in rows])
+            low = _finite([getattr(g, f"ratio{key}_ci_low") for g in rows])
+            high = _finite([getattr(g, f"ratio{key}_ci_high") for g in rows])
             x = vs + offsets[k] * span
             ax_ratio.plot(x, ratio, "-", color=colour, marker="o", label=f"B̃ = {b:g}", zorder=3)
             ok = np.isfinite(low) & np.isfinite(high)
@@ -83,11 +90,11 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
                 ax_ratio.errorbar(x[ok], ratio[ok], yerr=[ratio[ok] - low[ok], high[ok] - ratio[ok]],
                                   fmt="none", ecolor=colour, capsize=4, zorder=2)
             for xi, g in zip(x, rows):
-                seeds = _finite(g.seed_ratios)
+                seeds = _finite(g.seed_km_ratios if key else g.seed_ratios)
                 ax_ratio.plot(np.full(seeds.size, xi), seeds, ".", color=colour, alpha=0.4, markersize=4)
         ax.set_xlabel(r"$\tilde V_s = V_s/u_{rms}$")
         ax.set_ylabel(r"$\langle T\rangle/\tau_\Omega$")
-        ax.set_title("(a) mean arrival time: smart (solid) vs naive (dotted)")
+        ax.set_title(f"(a) {what}: smart (solid) vs naive (dotted)", fontsize=9)
         ax.legend(loc="lower left", fontsize=7.5, ncol=1)
         ax_ratio.axhline(1.0, color="black", linewidth=1.0, linestyle="--")
         ax_ratio.set_xlabel(r"$\tilde V_s$")

@@ -8,7 +8,7 @@ is beyond chance, several seeds of each. A sweep file names that grid::
       name: quick                  # the sweep folder is <output>/<name>
       output: runs/sweeps
       runner: engine               # engine (in-process) | graph (ROS 2 node graph)
-      processes: 2                 # points run at the same time
+      processes: 2                 # points at once on this machine (0: one per core)
       swim_speed_ratios: [0.5, 1.0, 2.0]     # Ṽ_s = V_s/u_rms
       reorientation_ratios: [0.5, 2.0]       # B̃ = B/τ_Ω
       seeds: [1, 2, 3]
@@ -57,7 +57,9 @@ SWEEP_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("runner", "engine", "how a point runs: engine (in-process, python -m "
               "turbswim_ros.cli.sweep point) or graph (python -m turbswim_ros.cli.launch_graph)",
               kind="str", choices=RUNNERS),
-    Parameter("processes", 2, "points run at the same time (one process each)", kind="int", low=1),
+    Parameter("processes", 0, "worker processes of the embedded Dask LocalCluster, i.e. points run at the "
+              "same time (0: one per core; never more than the points to run; --processes overrides)",
+              kind="int", low=0),
     Parameter("swim_speed_ratios", [1.0], "Ṽ_s = V_s/u_rms values of the grid", kind="float_list",
               low=0.0, low_open=True),
     Parameter("reorientation_ratios", [0.5], "B̃ = B/τ_Ω values of the grid", kind="float_list",
