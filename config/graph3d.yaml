@@ -46,6 +46,8 @@
       max_steps: 0               # 0: until run.duration
       timeout_s: 60.0
       control_timeout_s: 2.0
+      control_max_timeouts: 10   # unanswered steps in a row: the external controller is lost
+      on_controller_loss: stop   # stop (error naming it) or naive (warn once, go on naive)
       progress_interval: 500
       swimmer_states_interval: 200
       snapshot_interval: 1000

@@ -14,7 +14,10 @@ exits by itself (status 0). If a node fails (non-zero status, e.g. 2 for an
 invalid parameter, 1 for a timeout naming what it waited for), the others are
 stopped and ``ros2 launch`` exits with status 1, naming the node. Ctrl-C
 reaches every node, which stops at its next safe point (the learner closes
-its MCAP log and writes the run folder).
+its MCAP log and writes the run folder). Every node gets the graph's Fast DDS
+profile (``turbswim_ros.dds_profile``: a node paused shorter than
+``graph.timeout_s`` loses no message), unless ``FASTDDS_DEFAULT_PROFILES_FILE``
+is set already.
 """
 
 import os
@@ -39,10 +42,11 @@ def _graph(context, *args, **kwargs):
     common = {"num_shards": num_shards}
     if controller:
         common["swimmers.controller"] = controller
+    environment = _dds_environment(params_file, output_dir)
 
     def node(executable, name, **extra):
         return Node(package=PACKAGE, executable=executable, name=name, output="screen",
-                    parameters=[params_file, {**common, **extra}])
+                    parameters=[params_file, {**common, **extra}], additional_env=environment)
 
     nodes = [node("flow_solver", "flow_solver")]
     nodes += [node("swimmer", f"swimmer_{k}", shard_id=k) for k in range(num_shards)]
@@ -53,6 +57,21 @@ def _graph(context, *args, **kwargs):
     watched = list(nodes)
     nodes += [RegisterEventHandler(OnProcessExit(target_action=n, on_exit=_stop_on_failure)) for n in watched]
     return nodes
+
+
+def _dds_environment(params_file, output_dir):
+    """The graph's Fast DDS profile (a participant lease of 2·graph.timeout_s, turbswim_ros.dds_profile),
+    written beside the run's output (or in a temporary folder), as launch_graph gives it."""
+    import tempfile
+    from pathlib import Path
+
+    from turbswim_ros.core.run_file import load_run_file
+    from turbswim_ros.dds_profile import profile_environment, write_dds_profile
+
+    timeout_s = load_run_file(params_file, []).resolved["graph"]["timeout_s"]
+    folder = Path(output_dir) if output_dir else Path(tempfile.mkdtemp(prefix="turbswim-dds-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    return profile_environment(write_dds_profile(folder, timeout_s))
 
 
 def _stop_on_failure(event, context):

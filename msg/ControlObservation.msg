@@ -40,3 +40,28 @@ float64[] vorticity
 
 # State index s of the discrete state space (for controllers that use it).
 uint16[] state
+
+# Velocity gradient A_ij = du_i/dx_j at the swimmer [1/s] (count * dimension * dimension,
+# row-major per swimmer: du_x/dx, du_x/dy(, du_x/dz), du_y/dx, ...); empty unless sampled
+# (swimmers.observe_velocity_gradient, or a controller that needs it).
+float64[] velocity_gradient
+
+# Distance |X - X_T| from the swimmer to its target, minimum image on the torus [m] (count entries).
+float64[] target_distance
+
+# The run's scales (the flow's reference statistics and the swimmers' parameters; the same
+# every step except dt).
+# Reference root-mean-square fluid velocity u_rms [m/s].
+float64 u_rms
+# Reference root-mean-square vorticity omega_rms [1/s].
+float64 omega_rms
+# Vorticity time tau_omega = 1 / omega_rms [s].
+float64 tau_omega
+# Time step dt_n the swimmers are about to be advanced by [s].
+float64 dt
+# Swimming speed V_s = swim_speed_ratio * u_rms [m/s].
+float64 swim_speed
+# Reorientation time B = reorientation_ratio / omega_rms [s] (0: p turns to o at once; may be inf).
+float64 reorientation_time
+# Side L of the periodic box [m].
+float64 box_length

@@ -34,3 +34,10 @@ string[] rejected_topic
 string[] rejected_reason
 # How many messages of that topic were refused for that reason [messages].
 uint64[] rejected_count
+
+# External control (swimmers.controller: external; 0 and empty otherwise).
+# Iterations whose masters swam naive (o = T) for want of the controller's answer: each control
+# timeout, and every iteration after graph.on_controller_loss: naive switched for good [iterations].
+uint64 control_fallbacks
+# The node(s) last seen publishing ControlAction for this shard ("/namespace/name"; empty: none).
+string[] controller_nodes

@@ -130,3 +130,20 @@ def test_evaluate_command_engine_and_graph_agree(trained_q, run_built, ros_built
         engine_csv = (tmp_path / "engine" / f"seed_{seed}" / "arrivals.csv").read_text()
         graph_csv = (tmp_path / "graph" / f"seed_{seed}" / "arrivals.csv").read_text()
         assert engine_csv == graph_csv, f"seed {seed}: arrivals differ between engine and graph"
+
+
+def test_a_frozen_3d_policy_keeps_its_q_and_acts_greedily():
+    """3D (13 states × 6 actions): the frozen policy's Q stays, and a master's recorded actions are
+    its greedy ones (ε = 0, ties lowest) for the states it left."""
+    config = {"run": {"seed": 4}, "flow": {"dimension": 3, "n": 16}, "swimmers": {"num_swimmers": 40},
+              "learning": {"tie_break": "lowest"}}
+    q = np.random.default_rng(6).normal(size=(13, 6))
+    engine = Engine(frozen_config(config, 9))
+    engine.learner.resume_from(q, version=0)
+    changes = [engine.step().state_changes for _ in range(120)]
+    assert np.array_equal(engine.learner.q, q) and len(engine.learner.history) == 0
+    previous = np.concatenate([c.previous_state for c in changes])
+    actions = np.concatenate([c.action for c in changes])
+    assert previous.size > 10, "the test needs state changes"
+    np.testing.assert_array_equal(actions, np.argmax(q, axis=1)[previous],
+                                  err_msg="a frozen greedy policy must take argmax_a Q(s, a) in every state")

@@ -244,6 +244,7 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
     interval = 10
     config = write_config(tmp_path, sections={"swimmers": {"controller": "external"}},
                           graph={"max_steps": CONTROL_STEPS, "control_timeout_s": CONTROL_TIMEOUT_S,
+                                 "control_max_timeouts": CONTROL_STEPS,   # never declared lost here
                                  "swimmer_states_interval": interval, "log_samples_interval": 0})
     process = spawn_built(launch_command(config, tmp_path / "runs", "silent", "--shards", "1",
                                          "--external-controller", "none"))
@@ -282,8 +283,11 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
     silent = CONTROL_STEPS - ANSWERED_STEPS
     assert f"no ControlAction for step {ANSWERED_STEPS} within {CONTROL_TIMEOUT_S:g} s" in out and \
         "naive fallback" in out, "each missing answer must be logged with the naive fallback:\n" + out[-4000:]
-    assert f"{silent} control timeout(s)" in out, (
-        f"the shard must count {silent} control timeouts:\n" + out[-3000:])
+    counted = re.search(r"(\d+) control timeout\(s\)", out)
+    # every silent step times out; on a loaded machine an answered one may too (its answer, ô = T̂,
+    # equals the fallback, so the trajectories below do not change)
+    assert counted and silent <= int(counted.group(1)) <= CONTROL_STEPS, (
+        f"the shard must count at least the {silent} silent steps as control timeouts:\n" + out[-3000:])
     assert "not owned by shard 0" in out and "not unit vectors" in out, (
         "bad ControlAction messages must be dropped with their reason:\n" + out[-3000:])
     got, _ = extract(run_built, tmp_path, tmp_path / "runs" / "silent")

@@ -91,9 +91,11 @@ def outcome(seed: int, log: Path, wall_s: float) -> SeedOutcome:
 
     summary = summarize(load_run(log), steady_from=0.0)
     write_summary(summary, log.parent)
-    smart, naive = (summary["estimators"][p][ESTIMATOR_KEY] for p in ("smart", "naive"))
-    return SeedOutcome(seed, smart["value_over_tau"], naive["value_over_tau"],
-                       tuple(smart["interval_over_tau"]), tuple(naive["interval_over_tau"]),
+    # None where the run is too short for the estimate (no arrival at all): NaN, left out over seeds
+    smart, naive = (summary["estimators"][p].get(ESTIMATOR_KEY) or {} for p in ("smart", "naive"))
+    nan2 = [math.nan, math.nan]
+    return SeedOutcome(seed, smart.get("value_over_tau", math.nan), naive.get("value_over_tau", math.nan),
+                       tuple(smart.get("interval_over_tau", nan2)), tuple(naive.get("interval_over_tau", nan2)),
                        (summary["smart"]["arrivals"], summary["naive"]["arrivals"]),
                        summary["simulated_time_tau_omega"], wall_s)
 

@@ -8,7 +8,9 @@ The YAML file is a ROS parameter file (``/**: ros__parameters: {run: ..., flow:
 ..., swimmers: ..., states: ..., learning: ..., graph: ...}``) or a plain engine
 run file (the same sections without the wrapper). It is resolved and checked
 first (an invalid value stops here, exit status 2, with the parameter's name
-and allowed range); then the run folder ``<run.output>/<run.name>`` receives
+and allowed range), and so are, before any node starts (:func:`preflight`),
+a writable output folder with room, the memory the swimmers and the grid
+need, and a readable ``resume`` file; then the run folder ``<run.output>/<run.name>`` receives
 ``params.yaml`` (every resolved parameter) and ``ros_params.yaml`` (the file the
 nodes read), and the nodes start: ``flow_solver``, ``swimmer`` × N
 (``-r __node:=swimmer_k -p shard_id:=k``), ``learner`` (which writes
@@ -23,7 +25,10 @@ swimmers.
 
 Ctrl-C (SIGINT) or SIGTERM is forwarded to every node as SIGINT (the learner
 then finishes its MCAP file). The first node that fails stops the others; the
-command then names it and its exit status. DDS isolation comes from the
+command then names it and its exit status and, after a timeout, the node whose
+message was missing. The nodes get a Fast DDS profile (``fastdds_profile.xml``
+in the run folder) whose participant lease outlasts ``graph.timeout_s``, so a
+node paused for less than the timeout loses no message. DDS isolation comes from the
 environment like for any ROS program (``ROS_DOMAIN_ID``);
 ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` when unset.
 
@@ -35,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -50,12 +56,43 @@ from ..core.params import ParameterError
 from ..core.run_file import NUM_SHARDS, load_run_file, resolve_sections, ros_parameter_file, saved_flow_shape
 from ..core.shard import CONTROLLERS
 from ..io import run_folder
+from ..dds_profile import profile_environment, write_dds_profile
 from ..lifetime import PARENT_ENV
 
 PACKAGE = "turbswim_ros"
 OPTIONAL_NODES = ("naive_controller",)
 """Nodes that serve others and are stopped once the essential ones (solver, shards, learner) are done."""
 STOP_GRACE_S = 15.0
+_WAITED_FOR = ((re.compile(r"from the flow solver|the flow solver's"), "flow_solver"),
+               (re.compile(r"from the learner|the learner's"), "learner"),
+               (re.compile(r"external controller"), "your controller"))
+
+
+def waited_for(reason: str) -> set[str]:
+    """The nodes a timeout line says it waited for: ``missing [0, 2]`` of a per-shard
+    message → swimmer_0, swimmer_2; "from the flow solver" → flow_solver; ..."""
+    names = {name for pattern, name in _WAITED_FOR if pattern.search(reason)}
+    for listed in re.findall(r"missing \[([0-9, ]*)\]", reason):
+        names.update(f"swimmer_{k.strip()}" for k in listed.split(",") if k.strip())
+    return names
+
+
+def silent_nodes(timeouts: dict[str, str], stopped: Sequence[str] = ()) -> list[str]:
+    """Whose message is missing: a stopped process, else the nodes others waited for that
+    were not themselves waiting (the start of the chain), else all the nodes waited for."""
+    if stopped:
+        return sorted(stopped)
+    waited = set().union(*map(waited_for, timeouts.values())) if timeouts else set()
+    roots = waited - set(timeouts)
+    return sorted(roots or waited)
+
+
+def process_stopped(pid: int) -> bool:
+    """True when ``pid`` is stopped (SIGSTOP, a debugger): state T or t in /proc."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] in ("T", "t")
+    except (OSError, IndexError):
+        return False
 
 
 @dataclass
@@ -93,6 +130,29 @@ def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any],
     ros_parameters = ros_parameter_file({name: sections[name] for name in sections if sections[name]},
                                         values)
     return GraphPlan(resolved, ros_parameters, num_shards)
+
+
+def preflight(plan: GraphPlan, node_values: dict[str, Any], output: str | None = None) -> None:
+    """What can be checked before any node starts (ParameterError naming the parameter):
+    the output folder is writable with room (:mod:`turbswim_ros.core.preflight`), the
+    machine has the memory the swimmers and the grid need, and ``resume`` is a readable
+    checkpoint or log of this state space (the learner's own check, made here first)."""
+    from ..core.engine import split_seeds
+    from ..core.preflight import check_memory, check_output_folder
+    from ..core.run_file import RESUME, RESUME_TIME
+    from ..core.states import state_space
+    from ..io.checkpoint import learner_for_run
+
+    sections = plan.sections
+    check_output_folder(output or sections["run"]["output"])
+    flow = sections["flow"]
+    check_memory(flow["dimension"], flow["n"], sections["swimmers"]["num_swimmers"], graph=True)
+    resume = RESUME.validate(node_values.get(RESUME.name, RESUME.default))
+    if resume:
+        space = state_space(flow["dimension"], **sections["states"])
+        learner_for_run((space.num_states, space.num_actions), sections["learning"],
+                        split_seeds(sections["run"]["seed"])["arbitration"], resume,
+                        RESUME_TIME.validate(node_values.get(RESUME_TIME.name, RESUME_TIME.default)))
 
 
 def ensure_flow_state(flow_section: dict[str, Any], run: dict[str, Any]) -> None:
@@ -154,15 +214,19 @@ def prepare_run_folder(plan: GraphPlan, output: str | None = None, name: str | N
 class GraphProcesses:
     """The running nodes: output prefixed, first failure stops all, signals forwarded."""
 
-    def __init__(self, commands: dict[str, list[str]], out=sys.stdout) -> None:
-        self.commands, self.out = commands, out
+    def __init__(self, commands: dict[str, list[str]], out=sys.stdout,
+                 environment: dict[str, str] | None = None) -> None:
+        self.commands, self.out, self.environment = commands, out, dict(environment or {})
         self.processes: dict[str, subprocess.Popen] = {}
         self.threads: list[threading.Thread] = []
         self.interrupted: int | None = None
+        self.timeouts: dict[str, str] = {}      # node -> its "timed out ... waiting for ..." line
         self._lock = threading.Lock()
 
     def _pump(self, name: str, stream) -> None:
         for line in stream:
+            if "timed out after" in line and "waiting for" in line:
+                self.timeouts[name] = line.strip()
             with self._lock:
                 self.out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
                 self.out.flush()
@@ -170,6 +234,8 @@ class GraphProcesses:
 
     def start(self) -> None:
         env = os.environ.copy()
+        for key, value in self.environment.items():      # the user's own settings win
+            env.setdefault(key, value)
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         env["PYTHONUNBUFFERED"] = "1"
         env[PARENT_ENV] = str(os.getpid())       # the nodes stop if we die (turbswim_ros.lifetime)
@@ -217,7 +283,8 @@ class GraphProcesses:
             for name, process in self.processes.items():
                 code = process.poll()
                 if code not in (None, 0):
-                    self.say(f"node '{name}' failed with exit code {code}; stopping the others")
+                    self.say(f"node '{name}' failed with exit code {code}{self._blame(name)}; "
+                             "stopping the others")
                     self.stop_all()
                     return 1
             if all(self.processes[n].poll() == 0 for n in essential):
@@ -226,6 +293,20 @@ class GraphProcesses:
                     self.stop_all(others)
                 return 0
             time.sleep(0.05)
+
+    def _blame(self, failed: str, settle_s: float = 3.0) -> str:
+        """After a timeout: which node's message was missing (let the others' timeouts come in)."""
+        deadline = time.monotonic() + settle_s
+        while failed not in self.timeouts and time.monotonic() < deadline:
+            time.sleep(0.05)                  # its last lines may still be in the pipe
+        if failed not in self.timeouts:
+            return ""
+        time.sleep(max(0.0, deadline - time.monotonic()))
+        stopped = [n for n, p in self.processes.items() if p.poll() is None and process_stopped(p.pid)]
+        silent = silent_nodes(dict(self.timeouts), stopped)
+        what = "stopped (SIGSTOP)" if stopped else "sent nothing"
+        return (f" (a timeout: the message missing is from {', '.join(silent)}, which {what} for "
+                "graph.timeout_s)") if silent else ""
 
     def join_output(self) -> None:
         for thread in self.threads:
@@ -259,17 +340,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         sections = run_file.sections
         plan = plan_graph(sections, run_file.node_values, shards=args.shards, controller=args.controller,
                           steps=args.steps)
+        preflight(plan, run_file.node_values, args.output)
+        folder = prepare_run_folder(plan, args.output, args.name, args.external_controller)
     except (ParameterError, FileNotFoundError, yaml.YAMLError) as exc:
         print(f"launch_graph: invalid parameter: {exc}", file=sys.stderr)
         return 2
-    folder = prepare_run_folder(plan, args.output, args.name, args.external_controller)
+    except OSError as exc:                     # the folder became unwritable or full meanwhile
+        print(f"launch_graph: cannot write the run folder: {exc.strerror or exc}: "
+              f"{exc.filename or args.output}", file=sys.stderr)
+        return 2
     print(f"launch_graph: run folder {folder}", flush=True)
     if args.dry_run:
         for name, command in plan.commands.items():
             print(f"{name}: {' '.join(command)}")
         return 0
     ensure_flow_state(sections.get("flow") or {}, plan.sections["run"])
-    graph = GraphProcesses(plan.commands)
+    profile = write_dds_profile(folder, plan.sections["graph"]["timeout_s"])
+    graph = GraphProcesses(plan.commands, environment=profile_environment(profile))
 
     def forward(signum: int, frame: Any) -> None:
         graph.interrupted = signum

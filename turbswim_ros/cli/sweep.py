@@ -5,6 +5,8 @@
     python -m turbswim_ros.cli.sweep run FILE --cluster slurm --queue short --walltime 02:00:00 --cores 16
     python -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml | runs/sweeps/quick [--out DIR]
     python -m turbswim_ros.cli.sweep list config/sweep_quick.yaml
+    python -m turbswim_ros.cli.sweep evaluate config/sweep_quick.yaml --seeds 101 102 103 [--duration 150]
+    python -m turbswim_ros.cli.sweep compare runs/sweeps/quick /other/machine/runs/sweeps/quick [--out DIR]
 
 ``run`` submits every point not yet completed as a Dask task: by default to
 an embedded LocalCluster of one-thread worker processes on this machine,
@@ -15,10 +17,15 @@ ones are kept), shows points done, running, failed and the estimated time
 left, prints the Dask dashboard's address, and aggregates at the end.
 ``aggregate`` writes ``table.md``, ``table.csv``, ``points.csv``,
 ``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``).
-``list`` prints the points and whether each is done. (``point FOLDER`` is the
+``list`` prints the points and whether each is done. ``evaluate`` runs each
+trained point's policy frozen on fresh seeds (:mod:`turbswim_ros.sweep.evaluation`;
+resumable) and writes ``evaluation_table.md``. ``compare`` checks two
+sweep folders point by point and per (Ṽ_s, B̃) with their intervals
+(:mod:`turbswim_ros.sweep.compare`) and exits 1 when something differs. (``point FOLDER`` is the
 per-point process a sweep task starts.)
 
-Exit status: 0 done, 1 a point failed, 2 invalid sweep file or cluster options, 130 interrupted.
+Exit status: 0 done, 1 a point failed (``compare``: something differs), 2 invalid sweep file or
+cluster options, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -68,6 +75,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     agg.add_argument("--inset", type=_inset, default=None, metavar="VS,B",
                      help="point whose P^>(T) is the inset (default: from the sweep file)")
     agg.add_argument("--no-figures", action="store_true")
+    ev = commands.add_parser("evaluate", help="each trained point's policy, frozen, on fresh seeds (resumable)")
+    ev.add_argument("file", help="sweep YAML file")
+    ev.add_argument("--seeds", type=int, nargs="+", required=True, help="evaluation run seeds (distinct)")
+    ev.add_argument("--duration", type=float, default=None,
+                    help="τ_Ω per evaluation run (default: the sweep's measurement_tau)")
+    ev.add_argument("--processes", type=int, default=None, help="local cluster: worker processes")
+    ev.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler")
+    cmp = commands.add_parser("compare", help="do two sweeps agree, point by point and per (Ṽ_s, B̃)?")
+    cmp.add_argument("a", help="sweep folder or file A")
+    cmp.add_argument("b", help="sweep folder or file B")
+    cmp.add_argument("--out", default=None, help="write compare.md and compare.json here")
     lst = commands.add_parser("list", help="the points of a sweep file and whether each is done")
     lst.add_argument("file")
     point = commands.add_parser("point", help="internal: run one prepared point folder (started by run)")
@@ -86,6 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ..sweep.grid import read_sweep_file
 
     try:
+        if args.command == "compare":
+            return _compare(args)
         if args.command == "aggregate":
             from ..sweep.aggregate import aggregate
 
@@ -95,12 +115,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{name}: {path}")
             return 0
         sweep = read_sweep_file(args.file)
+        if args.command == "evaluate":
+            return _evaluate(args, sweep)
         if args.command == "run":
             from ..sweep.cluster import ClusterSpec
 
             spec = ClusterSpec.resolve({key: getattr(args, key) for key in (
                 "cluster", "processes", "scheduler", "queue", "walltime", "cores", "memory", "jobs", "retries")})
-    except (ParameterError, FileNotFoundError) as exc:
+    except (ParameterError, FileNotFoundError, ValueError) as exc:
         print(f"sweep: {exc}", file=sys.stderr)
         return 2
     from ..sweep.runner import SweepRunner, is_complete
@@ -123,6 +145,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         made = aggregate(args.file)
         print(f"sweep: aggregated into {made.files['table_md']}", file=sys.stderr)
     return result.status
+
+
+def _evaluate(args: argparse.Namespace, sweep) -> int:
+    """``evaluate``: the frozen-policy phase over every trained point, then the aggregate's table."""
+    from ..sweep.aggregate import aggregate
+    from ..sweep.cluster import ClusterSpec
+    from ..sweep.evaluation import evaluate_sweep
+
+    spec = ClusterSpec.resolve({"processes": args.processes, "scheduler": args.scheduler})
+    try:
+        evaluate_sweep(sweep, args.seeds, duration=args.duration, cluster=spec,
+                       say=lambda text: print(text, file=sys.stderr, flush=True))
+    except RuntimeError as exc:
+        print(f"sweep: {exc}", file=sys.stderr)
+        return 1
+    made = aggregate(args.file)
+    if "evaluation_md" in made.files:
+        print(Path(made.files["evaluation_md"]).read_text(encoding="utf-8"))
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    """``compare``: print the comparison; exit 0 when everything agrees, 1 when something differs."""
+    import json
+
+    from ..report.summary import finite_json
+    from ..sweep.compare import compare_sweeps
+
+    comparison = compare_sweeps(args.a, args.b)
+    text = comparison.markdown()
+    print(text)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "compare.md").write_text(text, encoding="utf-8")
+        (out / "compare.json").write_text(json.dumps(finite_json(comparison.to_dict()), indent=2) + "\n",
+                                          encoding="utf-8")
+    return 0 if comparison.all_agree else 1
 
 
 if __name__ == "__main__":

@@ -8,6 +8,12 @@ The run folder (``<run.output>/<run.name>``) receives the MCAP log
 and, made from the MCAP log alone, ``summary.md``/``summary.json`` and the
 figures (PNG). Progress (simulated time in τ_Ω, arrivals, current
 ⟨T⟩ of smart and naive swimmers) is printed while it runs.
+
+Before the engine allocates anything, :func:`preflight` checks that
+``run.output`` is writable with room and that the grid and the swimmers fit in
+the available memory (exit 2, one line naming the parameter). A disk that
+fills or a folder that turns read-only during the run ends it with one line,
+the file and the OS error (exit 1).
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ from typing import Sequence
 
 from ..core.engine import Engine
 from ..core.params import ParameterError
-from ..core.run_file import load_run_file
+from ..core.preflight import check_memory, check_output_folder
+from ..core.run_file import flow_dimension, load_run_file, resolve_section
 from ..core.progress import ProgressPrinter
 from ..io import run_folder
 
@@ -37,21 +44,46 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         config = load_run_file(args.config, args.set).engine_config()
+        preflight(config)
         engine = Engine(config, progress=ProgressPrinter(),
                         messages=lambda text: print(text, file=sys.stderr, flush=True))
     except (ParameterError, FileNotFoundError) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 2
+    try:
+        return record(engine, args)
+    except OSError as exc:          # disk full, read-only folder: one line, the path and the OS error
+        print(f"train: cannot write {exc.filename or engine.run_params.output}: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+def preflight(config: dict) -> None:
+    """Before the engine allocates anything: a writable run.output with room, and memory for the
+    grid and the swimmers (:mod:`turbswim_ros.core.preflight`)."""
+    check_output_folder(resolve_section("run", config.get("run") or {})["output"])
+    dim = flow_dimension(config)
+    flow = resolve_section("flow", config.get("flow") or {}, dim)
+    swimmers = resolve_section("swimmers", config.get("swimmers") or {}, dim)
+    check_memory(dim, flow["n"], swimmers["num_swimmers"])
+
+
+def record(engine: Engine, args: argparse.Namespace) -> int:
+    """Run the engine with its MCAP log and write the run folder beside it."""
     folder = run_folder.make_run_folder(engine.run_params.output, engine.run_params.name)
     print(f"train: run folder {folder}", file=sys.stderr)
     from ..io.engine_log import EngineRecorder
 
     log_path = folder / "run.mcap"
-    with EngineRecorder(log_path, engine) as recorder:
-        try:
-            recorder.run(steps=args.steps, progress_every=args.progress_every)
-        except KeyboardInterrupt:
-            print("train: interrupted; writing what was computed", file=sys.stderr)
+    try:
+        with EngineRecorder(log_path, engine) as recorder:
+            try:
+                recorder.run(steps=args.steps, progress_every=args.progress_every)
+            except KeyboardInterrupt:
+                print("train: interrupted; writing what was computed", file=sys.stderr)
+    except OSError as exc:          # the log's writes go to a descriptor: name the file
+        exc.filename = exc.filename or str(log_path)
+        raise
     run_folder.write_engine_run(folder, engine)
     print(f"train: MCAP log {log_path}; summary and figures in {folder}", file=sys.stderr)
     from ..report.run_report import write_report

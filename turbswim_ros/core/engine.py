@@ -35,7 +35,7 @@ from .learner import Learner
 from .params import ParameterError, resolve
 from .qlearning import StateChanges
 from .run_file import RUN_PARAMETERS, node_parameters, resolve_sections, validate_config
-from .shard import GRADIENT_CONTROLLERS, Arrivals, Observation, SwimmerShard
+from .shard import Arrivals, Observation, SwimmerShard, needs_velocity_gradient
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
 from .progress import RunProgress
@@ -188,7 +188,7 @@ class Engine:
         self.arrivals = ArrivalLog()
         self.start_time = self.flow.time
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
-                                  gradient=self.sections["swimmers"]["controller"] in GRADIENT_CONTROLLERS)
+                                  gradient=needs_velocity_gradient(self.sections["swimmers"]))
         self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False)
 
     @property

@@ -80,12 +80,22 @@ SHARED_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("initial_condition", "noise", "noise (random solenoidal field peaked at "
               "initial_peak_wavenumber), taylor_green, or abc (3D Arnold–Beltrami–Childress)",
               kind="str", choices=("noise", "taylor_green", "abc")),
-    Parameter("initial_energy", 0.5, "kinetic energy ½⟨|u|²⟩ of the initial condition",
-              unit="length²/time²", low=0.0),
+    Parameter("initial_energy", 0.5, "kinetic energy ½⟨|u|²⟩ of the initial condition (> 0: the "
+              "reference statistics u_rms, ω_rms of an unspun flow scale V_s, B and ω₀)",
+              unit="length²/time²", low=0.0, low_open=True),
     Parameter("initial_peak_wavenumber", 4.0, "peak of the initial 'noise' spectrum "
               "E(k) ∝ k⁴ exp(−2 k²/k_p²)", unit="2π/L", low=1.0),
     Parameter("seed", 0, "seed of the forcing generator when none is passed in", kind="int", low=0),
 )
+
+RK3_STIFFNESS_LIMIT = 40.0
+"""Largest ``(ν k²_max + α)·dt_max`` accepted with the integrating-factor RK3 scheme.
+
+Its stages multiply by ``exp(+(ν k² + α) dt/2)`` and divide again, so rounding
+errors grow like ``exp(x/2)·ε``. Measured on 32² (tests/test_faults.py, docs/protocol.md):
+the flow blows up from ``x ≈ 295`` (ν alone, k²_max the largest |k|² of the grid)
+and ``x ≈ 50`` (α alone, every mode amplified); 40 stays below both. The
+exponential AB2 scheme is stable for any ν, α (measured up to 10⁸)."""
 
 _GRID_KEYS = ("dimension", "n")
 _INITIAL_KEYS = ("initial_condition", "initial_energy", "initial_peak_wavenumber")
@@ -94,6 +104,32 @@ _INITIAL_KEYS = ("initial_condition", "initial_energy", "initial_peak_wavenumber
 def _dimension(given: Mapping[str, Any]) -> int:
     """The validated ``dimension`` of a flow section (2 when absent)."""
     return resolve(SHARED_PARAMETERS[:1], {k: v for k, v in given.items() if k == "dimension"}).dimension
+
+
+def _check_stability(values: Mapping[str, Any]) -> None:
+    """Refuse ν, α, dt_max that make the integrating-factor RK3 scheme blow up (:data:`RK3_STIFFNESS_LIMIT`).
+
+    The CFL number needs no bound beyond its range (cfl <= 2): measured on 32²
+    with RK3 and initial energies up to 10³, no run blew up at cfl = 2.
+    """
+    dim = values["dimension"]
+    scheme = values["scheme"] if values["scheme"] != "auto" else EQUATIONS[dim].DEFAULT_SCHEME
+    if scheme != "rk3":
+        return
+    nu, alpha, dt_max, n = values["nu"], values["alpha"], values["dt_max"], values["n"]
+    k2_max = dim * (n / 2) ** 2
+    stiffness = (nu * k2_max + alpha) * dt_max
+    if stiffness <= RK3_STIFFNESS_LIMIT:
+        return
+    limit = RK3_STIFFNESS_LIMIT
+    name, value, allowed = (("alpha", alpha, f"alpha <= {limit / dt_max - nu * k2_max:.4g}")
+                            if alpha * dt_max > limit / 2 else
+                            ("nu", nu, f"nu <= {(limit / dt_max - alpha) / k2_max:.4g}"))
+    raise ParameterError(
+        f"parameter '{name}' = {value!r} is invalid: the flow would blow up, (nu·k²_max + alpha)·dt_max = "
+        f"{stiffness:.4g} with k²_max = {k2_max:g} (n = {n}), dt_max = {dt_max:g}; rk3 is stable for at "
+        f"most {limit:g}: allowed {allowed}, or dt_max <= {limit / (nu * k2_max + alpha):.4g}, or "
+        "scheme etd_ab2")
 
 
 class Flow:
@@ -141,6 +177,7 @@ class Flow:
                                          f"{', '.join(own)})")
         values = resolve(cls.parameters(dim), given, section="flow").as_dict()
         EQUATIONS[dim].check_parameters(values)
+        _check_stability(values)
         return values
 
     def __init__(self, params: Mapping[str, Any] | None = None,

@@ -82,6 +82,12 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("control_timeout_s", 2.0, "longest wait of a shard for its external controller's "
               "ControlAction; then a warning and the naive fallback ô = T̂ for that step", unit="s",
               low=0.0, low_open=True),
+    Parameter("control_max_timeouts", 10, "consecutive control timeouts after which a shard "
+              "declares its external controller lost (then graph.on_controller_loss)",
+              unit="iterations", kind="int", low=1),
+    Parameter("on_controller_loss", "stop", "what a shard does when its external controller is lost: "
+              "stop (exit 1 naming the controller) or naive (a warning naming it, then ô = T̂ for "
+              "the rest of the run without waiting)", kind="str", choices=("stop", "naive")),
     Parameter("progress_interval", 200, "iterations between the learner's progress lines "
               "(0: none)", unit="iterations", kind="int", low=0),
     Parameter("swimmer_states_interval", 100, "iterations between SwimmerStates messages of each "

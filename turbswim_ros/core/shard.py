@@ -33,7 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import random_streams, swimmers
-from .geometry import dimension_tag
+from .geometry import dimension_tag, torus_distance
 from .params import Parameter, ParameterError, ParameterSet
 from .qlearning import StateChanges, epsilon_greedy
 from .states import StateSpace
@@ -43,7 +43,8 @@ from .statistics import MASTER, NAIVE
 from .surfing import surfing_directions
 
 CONTROLLERS = ("adversarial_q", "naive", "surfing", "external")
-#: Controllers that need the velocity gradient ∂u_i/∂x_j sampled at the swimmers (extra sample columns).
+#: Controllers that always need the velocity gradient ∂u_i/∂x_j sampled at the swimmers (extra sample
+#: columns); ``external`` samples it when ``observe_velocity_gradient`` asks (:func:`needs_velocity_gradient`).
 GRADIENT_CONTROLLERS = ("surfing",)
 
 # Streams of the counter-based generator: one purpose for one population each.
@@ -69,6 +70,9 @@ PARAMETERS = (
               "external (ô from an external controller)", kind="str", choices=CONTROLLERS),
     Parameter("surfing_time", 1.0, "horizon τ of the surfing strategy, in units of τ_Ω (0: naive)",
               unit="tau_omega", low=0.0),
+    Parameter("observe_velocity_gradient", False, "with controller external: sample ∂u_i/∂x_j at the "
+              "swimmers and send it in ControlObservation.velocity_gradient (surfing always samples "
+              "it)", kind="bool"),
     Parameter("terminal_update", True, "report an arrival of a master as a terminal state change "
               "(Bellman update without bootstrap)", kind="bool"),
 )
@@ -87,9 +91,28 @@ class Arrivals:
         return len(self.swimmer_id)
 
 
+@dataclass(frozen=True)
+class Scales:
+    """The scales a controller needs to read an observation (``ControlObservation``'s scalars)."""
+
+    u_rms: float                # reference u_rms [m/s]
+    omega_rms: float            # reference ω_rms [1/s]
+    tau_omega: float            # τ_Ω = 1/ω_rms [s]
+    dt: float                   # the step dt_n the swimmers are about to take [s]
+    swim_speed: float           # V_s = Ṽ_s u_rms [m/s]
+    reorientation_time: float   # B = B̃ τ_Ω [s] (0: p̂ = ô at once; may be inf)
+    box_length: float           # L [m]
+
+
 @dataclass
 class Observation:
-    """What an external controller sees of the masters at one iteration."""
+    """What an external controller sees of the masters at one iteration (``ControlObservation``).
+
+    Arrays are one row per master, in id order: X, p̂, T̂ and u of shape
+    ``(count, dim)``, ω ``(count, 1 or 3)``, the state (−1 before the first
+    sense), the minimum-image distance |X − X_T| ``(count,)``, and
+    ∂u_i/∂x_j ``(count, dim, dim)`` when sampled (:func:`needs_velocity_gradient`).
+    """
 
     step: int
     time: float
@@ -100,13 +123,25 @@ class Observation:
     velocity: np.ndarray
     vorticity: np.ndarray
     state: np.ndarray
+    target_distance: np.ndarray
+    scales: Scales
     velocity_gradient: np.ndarray | None = None     # (count, dim, dim), ∂u_i/∂x_j, when sampled
 
 
-def sample_width(dim: int, controller: str) -> int:
-    """Columns of a swimmer's flow sample: u (dim), ω (1 or 3), and ∂u_i/∂x_j (dim²) for the
-    controllers of :data:`GRADIENT_CONTROLLERS`."""
-    return dim + (1 if dim == 2 else 3) + (dim * dim if controller in GRADIENT_CONTROLLERS else 0)
+def needs_velocity_gradient(swimmers_section: Mapping[str, Any] | ParameterSet) -> bool:
+    """Whether the flow must sample ∂u_i/∂x_j at the swimmers of this (resolved) swimmers section:
+    for the controllers of :data:`GRADIENT_CONTROLLERS`, and for ``external`` when
+    ``observe_velocity_gradient`` is set. The engine, the flow solver and the swimmer node all ask here."""
+    params = _with_defaults(swimmers_section)
+    return params.controller in GRADIENT_CONTROLLERS or (
+        params.controller == "external" and bool(params.observe_velocity_gradient))
+
+
+def sample_width(dim: int, swimmers: Mapping[str, Any] | ParameterSet | str) -> int:
+    """Columns of a swimmer's flow sample: u (dim), ω (1 or 3), and ∂u_i/∂x_j (dim², row-major) where
+    :func:`needs_velocity_gradient` says so; ``swimmers`` is the swimmers section or a controller name."""
+    section = {"controller": swimmers} if isinstance(swimmers, str) else swimmers
+    return dim + (1 if dim == 2 else 3) + (dim * dim if needs_velocity_gradient(section) else 0)
 
 
 @dataclass
@@ -159,13 +194,13 @@ class SwimmerShard:
         self.shard_id, self.num_shards = shard_id, num_shards
         self.epsilon = float(epsilon)
         self.tie_break = tie_break
-        self.omega_rms = float(omega_rms)
+        self.u_rms, self.omega_rms = float(u_rms), float(omega_rms)
         self.swim_speed, self.reorientation_time = swimmers.physical_controls(
             self.params.swim_speed_ratio, self.params.reorientation_ratio, u_rms, omega_rms)
         self.release_distance = self.params.release_distance * self.length
         self.target_radius = self.params.target_radius * self.length
         self.controller = self.params.controller
-        self.sample_width = sample_width(dim, self.controller)
+        self.sample_width = sample_width(dim, self.params)
         self.surfing_horizon = self.params.surfing_time / self.omega_rms     # τ in time units
         self._constants = SenseConstants(*state_space.sensing_constants(self.omega_rms), self.length,
                                           self.target_radius, bool(self.params.terminal_update))
@@ -196,6 +231,11 @@ class SwimmerShard:
     @property
     def num_local(self) -> int:
         return len(self.master.ids)
+
+    def scales(self, dt: float) -> Scales:
+        """The run's scales as an observation of iteration with step ``dt`` carries them."""
+        return Scales(self.u_rms, self.omega_rms, 1.0 / self.omega_rms, float(dt), self.swim_speed,
+                      self.reorientation_time, self.length)
 
     def sample_positions(self) -> np.ndarray:
         """Positions (3·count, dim) at which the flow must be sampled: masters, slaves, naive."""
@@ -247,7 +287,9 @@ class SwimmerShard:
         gradient = samples[:count, end:].reshape(count, dim, dim) if width > end else None
         observation = Observation(step, time, master.ids, out.observed_position, out.observed_direction,
                                   target_direction, out.observed_velocity, out.observed_vorticity,
-                                  next_state.copy(), gradient)
+                                  next_state.copy(),
+                                  torus_distance(out.observed_position, master.target, self.length),
+                                  self.scales(dt), gradient)
         if self.controller == "surfing":          # ô from the local gradient, every iteration
             rows = np.arange(count)
             self.apply_control(rows, np.full(count, -1), surfing_directions(
@@ -255,12 +297,18 @@ class SwimmerShard:
 
         # Re-release arrived swimmers; they sit still this step (sampled first at step + 1).
         if arrived_master.size:
-            self._release(master, arrived_master, STREAM_MASTER_RELEASE, step, time + dt)
-            slave.copy_from(master, arrived_master)
-            self.action[arrived_master] = 0
+            self.release_masters(arrived_master, step, time + dt)
         if arrived_naive.size:
             self._release(naive, arrived_naive, STREAM_NAIVE_RELEASE, step, time + dt)
         return SenseResult(state_changes, arrivals, observation)
+
+    def release_masters(self, rows: np.ndarray, step: int, release_time: float) -> None:
+        """Re-release the masters ``rows`` (new targets, X and p̂ from the release stream keyed by
+        ``step``) and re-initialise their slaves; their clocks restart at ``release_time``. What
+        :meth:`sense` does to an arrived master, and what an environment does at a truncation."""
+        self._release(self.master, rows, STREAM_MASTER_RELEASE, step, release_time)
+        self.slave.copy_from(self.master, rows)
+        self.action[rows] = 0
 
     def apply_control(self, rows: np.ndarray, actions: np.ndarray,
                       directions: np.ndarray | None = None) -> np.ndarray:

@@ -188,7 +188,7 @@ class EngineRecorder(contextlib.AbstractContextManager):
                 changes, arrived = self._status[shard.shard_id]
                 self._write(topics.SHARD_STATUS, shard_status_record(
                     step, time, shard.shard_id, len(engine.shards), 3 * shard.num_local, changes,
-                    arrived, 0))
+                    arrived, 0, control_fallbacks=0))
         if final:           # the end of the run, t_N: the file's last time
             self._write(topics.CLOCK, clock_record(engine.flow.time))
         else:

@@ -1,8 +1,10 @@
-"""The node graph's MCAP log: serialized messages as received, kept by the engine's logging policy.
+"""The node graph's MCAP log: the accepted messages, kept by the engine's logging policy.
 
 :class:`GraphRecorder` is what the learner node writes through: it takes the
-CDR bytes of each accepted message (never decoded and re-encoded) and keeps
-those that :class:`~.log_policy.LoggingPolicy` keeps in the engine's log
+CDR bytes of each accepted message, re-encodes them with this package's CDR
+encoder (the same values; the senders' serializer leaves alignment padding
+uninitialised and may add trailing bytes, so a log written as received would
+hold stray memory: ``tests/test_log_readers.py``), and keeps those that :class:`~.log_policy.LoggingPolicy` keeps in the engine's log
 (:mod:`.engine_log`), so both logs of a run hold the same messages. The
 publishers of periodic records (flow solver: diagnostics, snapshots; shards:
 swimmer states, status) already send only what the policy logs; the recorder
@@ -18,7 +20,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .. import topics
-from .cdr import MessageEncoder, peek_stamp_ns, peek_step
+from .cdr import MessageEncoder, NumpyCdrDecoder, NumpyCdrEncoder, peek_stamp_ns, peek_step
+from .msg_schema import schema_text
 from .engine_log import REFERENCE_NODE
 from .log_policy import LoggingPolicy
 from .mcap_log import McapLogger
@@ -58,6 +61,7 @@ class GraphRecorder:
         self.reference: dict[str, Any] | None = None
         self.node_parameters: dict[str, dict[str, Any]] = {}
         self._encoder = MessageEncoder()
+        self._codecs: dict[str, tuple[NumpyCdrDecoder, NumpyCdrEncoder]] = {}
 
     @property
     def finished(self) -> bool:
@@ -72,7 +76,17 @@ class GraphRecorder:
         if self.logger.finished:
             return
         stamp = peek_stamp_ns(data) if stamp_ns is None else stamp_ns
-        self.logger.write(topic, self.type_of(topic), data, self.start_ns if stamp is None else stamp)
+        full = self.type_of(topic)
+        self.logger.write(topic, full, self._canonical(full, data), self.start_ns if stamp is None else stamp)
+
+    def _canonical(self, full: str, data: bytes) -> bytes:
+        """``data`` decoded and encoded again: the same message with its padding zeroed, no trailing bytes."""
+        codec = self._codecs.get(full)
+        if codec is None:
+            text = schema_text(full)
+            codec = self._codecs[full] = (NumpyCdrDecoder(full, text), NumpyCdrEncoder(full, text))
+        decode, encode = codec
+        return encode(decode(data))
 
     def clock(self, topic: str, data: bytes) -> None:
         """``/clock`` of iteration ``n`` (the ``n``-th received; in order, reliable) per the policy."""

@@ -197,11 +197,15 @@ def reference_record(flow: Any, reference: Mapping[str, float], tau_omega: float
 
 def shard_status_record(step: int, time: float, shard_id: int, num_shards: int, num_swimmers: int,
                         state_changes: int, arrivals: int, dropped: int = 0,
-                        rejected: Iterable[tuple[str, str, int]] = ()) -> dict[str, Any]:
+                        rejected: Iterable[tuple[str, str, int]] = (), control_fallbacks: int = 0,
+                        controller_nodes: Iterable[str] = ()) -> dict[str, Any]:
     """``ShardStatus``: cumulative counters of one shard up to iteration ``step``.
 
     ``rejected``: ``(topic, reason, count)`` of the messages the shard refused
     (``Rejections.rows()`` of :mod:`turbswim_ros.nodes.input_checks`; the engine has none).
+    ``control_fallbacks``: iterations steered naive for want of an external controller's
+    answer; ``controller_nodes``: the nodes last seen publishing its ControlAction (the engine:
+    0 and none).
     """
     rows = list(rejected)
     return {"header": header(time), "step": int(step), "shard_id": int(shard_id),
@@ -209,7 +213,9 @@ def shard_status_record(step: int, time: float, shard_id: int, num_shards: int, 
             "state_changes": int(state_changes), "arrivals": int(arrivals),
             "dropped_messages": int(dropped),
             "rejected_topic": [str(row[0]) for row in rows], "rejected_reason": [str(row[1]) for row in rows],
-            "rejected_count": np.array([int(row[2]) for row in rows], dtype=np.uint64)}
+            "rejected_count": np.array([int(row[2]) for row in rows], dtype=np.uint64),
+            "control_fallbacks": int(control_fallbacks),
+            "controller_nodes": [str(name) for name in controller_nodes]}
 
 
 SLICE_FULL = "full"

@@ -34,7 +34,7 @@ from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
 from ..core.iteration import FlowSide, RunClock, reference_scales
 from ..core.params import ParameterError
-from ..core.shard import GRADIENT_CONTROLLERS, shard_bounds
+from ..core.shard import needs_velocity_gradient, shard_bounds
 from ..io.log_policy import LoggingPolicy
 from ..io.records import (clock_record, flow_diagnostics_record, parameters_record, reference_record,
                           vorticity_snapshot_record)
@@ -153,7 +153,7 @@ class FlowSolver(GraphNode):
                              (self.diagnostics_publisher, "the learner"),
                              (self.snapshot_publisher, "the learner")])
         self._wait_observers(self.sections["graph"]["clock_observers"])
-        gradient = self.sections["swimmers"]["controller"] in GRADIENT_CONTROLLERS   # e.g. surfing
+        gradient = needs_velocity_gradient(self.sections["swimmers"])   # surfing, or observed
         side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient)
         while True:
             n = side.step

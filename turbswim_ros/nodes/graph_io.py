@@ -127,9 +127,11 @@ def flow_samples_record(step: int, time: float, dt: float, shard_id: int, sample
 
 
 def control_observation_record(observation: Any, shard_id: int) -> dict[str, Any]:
-    """``ControlObservation`` from a :class:`~turbswim_ros.core.shard.Observation`."""
+    """``ControlObservation`` from a :class:`~turbswim_ros.core.shard.Observation`: the masters'
+    arrays (the velocity gradient row-major, empty when not sampled), then the scales."""
     flat = lambda a: np.ascontiguousarray(a, dtype=np.float64).reshape(-1)   # noqa: E731
     state = np.asarray(observation.state, dtype=np.int64)
+    gradient = observation.velocity_gradient
     return {"header": header(observation.time), "step": int(observation.step),
             "time": float(observation.time), "shard_id": int(shard_id),
             "dimension": int(observation.position.shape[1]),
@@ -137,7 +139,10 @@ def control_observation_record(observation: Any, shard_id: int) -> dict[str, Any
             "position": flat(observation.position), "direction": flat(observation.direction),
             "target_direction": flat(observation.target_direction),
             "velocity": flat(observation.velocity), "vorticity": flat(observation.vorticity),
-            "state": np.where(state < 0, NO_STATE, state).astype(np.uint16)}
+            "state": np.where(state < 0, NO_STATE, state).astype(np.uint16),
+            "velocity_gradient": flat(np.zeros(0) if gradient is None else gradient),
+            "target_distance": flat(observation.target_distance),
+            **{name: float(value) for name, value in vars(observation.scales).items()}}
 
 
 # ---------------------------------------------------------------------------- checks

@@ -60,7 +60,7 @@ from .graph_io import (Rejected, arrivals_from_message, diagnostics_from_message
                        lockstep_qos, q_qos, state_changes_from_message)
 from .input_checks import ClockMatcher, LoggedTopicChecks, rejected_record, rejections_from_status
 from .ros_params import NUM_SHARDS, OUTPUT_DIR, RESUME, RESUME_TIME, declare_node_parameter, declare_sections
-from .runner import GraphNode, StopFlag, node_main
+from .runner import GraphError, GraphNode, StopFlag, node_main
 
 NODE_NAME = "learner"
 SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
@@ -68,6 +68,9 @@ SECTIONS = ("run", "flow", "swimmers", "states", "learning", "graph")
 
 class LearnerNode(GraphNode):
     """Collects state changes, updates and publishes Q, logs the graph to MCAP."""
+
+    _output_error: str | None = None
+    """The first output that could not be written (said once; no summary from a cut log)."""
 
     def __init__(self, stop: StopFlag) -> None:
         super().__init__(NODE_NAME, stop)
@@ -322,6 +325,14 @@ class LearnerNode(GraphNode):
 
     # -- the lockstep ------------------------------------------------------------
     def run(self) -> None:
+        """The lockstep; a full disk or an unwritable folder ends it with one line (path, OS error)."""
+        try:
+            self._lockstep()
+        except OSError as exc:
+            self._output_error = output_error(exc, self.recorder.path)
+            raise GraphError(self._output_error) from None
+
+    def _lockstep(self) -> None:
         self.printer = ProgressPrinter(stream=sys.stdout)
         while True:
             n = self.side.step
@@ -381,15 +392,28 @@ class LearnerNode(GraphNode):
         if self._closed:
             return
         self._closed = True
-        self.recorder.close(rejected=rejected_record(self.rejection_counts()))
-        self._checkpoint()
-        run_folder.write_run_outputs(self.folder, self.arrivals, self.learner, self.flow_diagnostics)
+        for write in (lambda: self.recorder.close(rejected=rejected_record(self.rejection_counts())),
+                      self._checkpoint, lambda: run_folder.write_run_outputs(
+                          self.folder, self.arrivals, self.learner, self.flow_diagnostics)):
+            try:                                 # each output on its own: one failing keeps the others
+                write()
+            except OSError as exc:
+                if not self._output_error:                           # said once, not per file
+                    self._output_error = output_error(exc, self.recorder.path)
+                    self.get_logger().error(self._output_error)
+        if self._output_error:
+            return                               # no summary from a log the disk cut short
         from ..report.run_report import write_report
 
         try:
             write_report(self.recorder.path, self.folder, figures=False)
         except Exception as exc:               # a summary must never cost the log or the checkpoint
             self.get_logger().error(f"no summary written: {type(exc).__name__}: {exc}")
+
+
+def output_error(exc: OSError, folder: Any) -> str:
+    """One line for an output the learner could not write: the path and the OS error."""
+    return f"cannot write {exc.filename or folder}: {exc.strerror or exc}"
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -4,8 +4,11 @@
 
 Shards run with ``swimmers.controller: external`` publish a
 ``ControlObservation`` per iteration (positions, directions, the unit vector
-T̂ toward the target, the local flow, the state) and wait for a
-``ControlAction`` with the same ``(step, shard_id)``. This node answers every
+T̂ toward the target and the distance to it, the local flow — u, ω and, when
+sampled, ∂u_i/∂x_j —, the state, and the scales u_rms, ω_rms, τ_Ω, dt, V_s, B,
+L) and wait for a ``ControlAction`` with the same ``(step, shard_id)``; after
+``graph.control_max_timeouts`` unanswered steps in a row they give the
+controller up (``graph.on_controller_loss``). This node answers every
 observation with the target direction itself (``control_direction = T̂``,
 ``action = -1``), copying the observation's bytes, so a graph driven by it
 moves its masters bitwise as ``controller: naive`` does: the template for a

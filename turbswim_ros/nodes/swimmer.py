@@ -17,9 +17,13 @@ of iterations ``< n``, the engine's semantics) it senses, publishes
 ``final`` included) and ``Arrivals(n)`` when there are any; with
 ``controller: external`` it publishes ``ControlObservation(n)`` and waits up
 to ``graph.control_timeout_s`` for ``ControlAction(n)`` (else a warning and
-the naive ô = T̂ for the swimmers it does not steer); then it integrates its
-swimmers over ``dt_n``. Malformed input is counted, logged and dropped;
-``ShardStatus`` reports the counts.
+the naive ô = T̂ for every master, for that step; after
+``graph.control_max_timeouts`` consecutive timeouts the controller is lost:
+the shard stops with an error naming it, or with ``graph.on_controller_loss:
+naive`` warns once and steers ô = T̂ for the rest of the run without waiting);
+then it integrates its swimmers over ``dt_n``. Malformed input is counted,
+logged and dropped; ``ShardStatus`` reports the counts, the naive fallbacks
+and the controller's node names.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from std_msgs.msg import String
 from .. import topics
 from ..core.engine import split_seeds
 from ..core.params import ParameterError
-from ..core.shard import SwimmerShard, sample_width
+from ..core.shard import SenseResult, SwimmerShard, sample_width
 from ..core.states import state_space as make_state_space
 from ..core.grid import BOX_LENGTH
 from ..core.iteration import IterationStart, ShardReport
@@ -70,11 +74,13 @@ class Swimmer(GraphNode):
         graph = self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
         self.control_timeout_s = graph["control_timeout_s"]
+        self.control_max_timeouts = graph["control_max_timeouts"]
+        self.on_controller_loss = graph["on_controller_loss"]
         self.policy = LoggingPolicy.from_sections(self.sections["run"], graph)
         self.controller = self.sections["swimmers"]["controller"]
         flow = self.sections["flow"]
         self.dim, self.length = flow["dimension"], BOX_LENGTH
-        self.num_fields = sample_width(self.dim, self.controller)   # u, ω (, ∇u for surfing)
+        self.num_fields = sample_width(self.dim, self.sections["swimmers"])   # u, ω (, ∇u if needed)
         self.state_space = make_state_space(self.dim, **self.sections["states"])
         self.seed = split_seeds(self.sections["run"]["seed"])["swimmers"]
         self.shard: SwimmerShard | None = None      # built when the reference statistics arrive
@@ -107,7 +113,11 @@ class Swimmer(GraphNode):
         self.awaiting_action = False
         self.reported_changes = 0
         self.reported_arrivals = 0
-        self.control_timeouts = 0
+        self.control_timeouts = 0                # steps without an answer in time (all)
+        self.consecutive_timeouts = 0            # ... since the last answer
+        self.control_fallbacks = 0               # steps steered ô = T̂ for want of an answer
+        self.controller_nodes: list[str] = []    # last seen publishing ControlAction for this shard
+        self.controller_lost = False             # on_controller_loss: naive has switched for good
         self.parameters_publisher.publish(fill(String(), parameters_record(
             self.get_name(), {**self.sections, "num_shards": self.num_shards, "shard_id": k})))
 
@@ -195,7 +205,8 @@ class Swimmer(GraphNode):
                                    f"{topics.control_action(self.shard_id)} (graph.timeout_s)")
         self.wait_matched(endpoints)
         if self.external:
-            self.get_logger().info(f"controller: {', '.join(self._controllers())}")
+            self.controller_nodes = self._controllers()
+            self.get_logger().info(f"controller: {', '.join(self.controller_nodes)}")
         self.get_logger().info(
             f"shard {self.shard_id}/{self.num_shards}: {self.shard.num_local} smart + "
             f"{self.shard.num_local} naive swimmers (ids {self.shard.master.ids[:1].tolist()}..), "
@@ -253,8 +264,8 @@ class Swimmer(GraphNode):
                 break
             self.step = n + 1
         self.get_logger().info(f"done: {self.step + 1} steps, {self.reported_arrivals} arrivals, "
-                               f"{self.control_timeouts} control timeout(s), {self.closing_counts()}; "
-                               f"{self.timings()}")
+                               f"{self.control_timeouts} control timeout(s), {self.control_fallbacks} "
+                               f"naive fallback(s), {self.closing_counts()}; {self.timings()}")
         self.wait_all_acked([self.changes_publisher, self.arrivals_publisher, self.status_publisher,
                              self.states_publisher])
 
@@ -268,9 +279,13 @@ class Swimmer(GraphNode):
                              f"{', '.join(names)}; one controller per shard (their answers would race)")
         return names
 
-    def _external_control(self, result: Any, n: int) -> None:
-        """Publish the observation, wait for the controller's answer (bounded), impose it."""
-        self._controllers()
+    def _external_control(self, result: SenseResult, n: int) -> None:
+        """Publish the observation, wait for the controller's answer (bounded), impose it; ô = T̂
+        for every master when none comes, and for good once the controller is lost (naive)."""
+        if self.controller_lost:
+            self._naive_fallback(result)
+            return
+        self.controller_nodes = self._controllers() or self.controller_nodes
         shard = self.shard
         self.action, self.awaiting_action = None, True
         self.observation_publisher.publish(fill(self._msg["observation"](),
@@ -282,19 +297,45 @@ class Swimmer(GraphNode):
         self.awaiting_action = False
         if self.action is None:
             self.control_timeouts += 1
+            self.consecutive_timeouts += 1
             if self.control_timeouts <= 10 or self.control_timeouts % 100 == 0:
                 self.get_logger().warning(
                     f"no ControlAction for step {n} within {self.control_timeout_s:g} s "
                     f"(graph.control_timeout_s): naive fallback ô = T̂ for all "
                     f"{shard.num_local} swimmers ({self.control_timeouts} timeout(s) so far)")
+            self._naive_fallback(result)
+            if self.consecutive_timeouts >= self.control_max_timeouts:
+                self._controller_loss(n)
             return
+        self.consecutive_timeouts = 0
         rows, directions, actions = self.action
         shard.apply_control(rows, actions, directions)      # ô = T̂ for swimmers the answer leaves out
+
+    def _naive_fallback(self, result: SenseResult) -> None:
+        """ô = T̂ for every master this step (recorded as the nearest action, T̂), as naive_controller."""
+        target = result.observation.target_direction
+        self.shard.apply_control(np.arange(len(target)), np.full(len(target), -1), target)
+        self.control_fallbacks += 1
+
+    def _controller_loss(self, n: int) -> None:
+        """``graph.control_max_timeouts`` timeouts in a row: stop naming the controller, or go naive."""
+        k = self.control_max_timeouts
+        who = ", ".join(self.controller_nodes) or "no controller"
+        text = (f"external controller lost: {who} sent no ControlAction on "
+                f"{topics.control_action(self.shard_id)} for {k} consecutive step(s) ({n - k + 1}..{n}; "
+                f"graph.control_max_timeouts = {k}, graph.control_timeout_s = {self.control_timeout_s:g})")
+        if self.on_controller_loss == "stop":
+            raise GraphError(f"{text}; stopping (graph.on_controller_loss: stop; 'naive' would go on "
+                             "with ô = T̂)")
+        self.get_logger().warning(f"{text}; switching to the naive controller ô = T̂ for the rest of the "
+                                  "run, without waiting (graph.on_controller_loss: naive)")
+        self.controller_lost = True
 
     def _publish_status(self, n: int, time: float) -> None:
         self.status_publisher.publish(fill(self._msg["status"](), shard_status_record(
             n, time, self.shard_id, self.num_shards, 3 * self.shard.num_local, self.reported_changes,
-            self.reported_arrivals, self.dropped, self.rejections.rows())))
+            self.reported_arrivals, self.dropped, self.rejections.rows(), self.control_fallbacks,
+            self.controller_nodes)))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -231,7 +231,7 @@ def control_map(run: RunData, path: Path) -> dict[str, Any]:
                for a, label in enumerate(run.action_labels or [str(a) for a in range(num_actions)])]
     ax.legend(handles=handles, title="action ô", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _save(fig, path)
-    return {"q_matrices": int(times.size)}
+    return {"q_matrices": int(times.size), "shape": [int(num_states), int(num_actions)]}
 
 
 def arrival_time_distribution(run: RunData, path: Path, *, steady_from: float = 0.5) -> dict[str, Any]:

@@ -31,7 +31,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -318,6 +318,7 @@ _HANDLERS = {
     topics.SWIMMER_STATES: _Collector._swimmers,
 }
 REPORT_TOPICS: tuple[str, ...] = tuple(_HANDLERS)
+_ALWAYS_READ = (topics.PARAMETERS, topics.CLOCK)   # what the run's parameters and times rest on
 
 
 def _merge_swimmer_states(step: int, messages: list[Any]) -> SwimmerSnapshot:
@@ -341,9 +342,15 @@ def _describe(report: RecoveryReport, decode_error: str) -> str:
     return text
 
 
-def load_run(path: str | os.PathLike[str]) -> RunData:
-    """Read a run's MCAP log (see the module docstring); :class:`RefusedFile` if it is not one."""
+def load_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) -> RunData:
+    """Read a run's MCAP log (see the module docstring); :class:`RefusedFile` if it is not one.
+
+    ``topics`` (default :data:`REPORT_TOPICS`) limits what is decoded, e.g. without
+    the swimmer states when only arrivals are needed; the parameters and the ``/clock``
+    (start and end times) are always read.
+    """
     path = str(path)
+    wanted = REPORT_TOPICS if topics is None else tuple(dict.fromkeys((*topics, *_ALWAYS_READ)))
     if not Path(path).is_file():
         raise RefusedFile(f"{path}: no such file")
     try:
@@ -354,7 +361,7 @@ def load_run(path: str | os.PathLike[str]) -> RunData:
     decode_error = ""
     with log:
         try:
-            for message in log.messages(REPORT_TOPICS, decode="numpy"):
+            for message in log.messages(wanted, decode="numpy"):
                 collector.add(message.topic, message.log_time_ns, message.decoded)
         except McapDecodeError as exc:
             decode_error = str(exc)

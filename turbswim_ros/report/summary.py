@@ -24,7 +24,10 @@ ratio smart/naive (``ratios``); otherwise the ratio's interval is the delta
 method from the two within-run intervals, labelled so. The ratio < 1 means the
 learnt strategy beats the naive one. The control map is the greedy action of each
 state in the last logged Q matrix; the flow statistics are time means (and
-standard deviations) of the logged diagnostics.
+standard deviations) of the logged diagnostics. ``controller`` names who
+steered the masters (``swimmers.controller``; for ``external`` the nodes the
+shards last saw publishing ControlAction) and the iterations that fell back to
+ô = T̂ for want of its answer (the shards' last ``ShardStatus``).
 
 :func:`summarize` returns a JSON-ready dict (NaN written as ``null``);
 :func:`summary_markdown` renders it; :func:`write_summary` writes both.
@@ -39,9 +42,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .. import topics
 from ..core import survival
 from ..core.statistics import (MASTER, NAIVE, fit_exponential_tail, last_control_map_change,
                                mean_with_confidence)
+from ..io.mcap_read import McapDecodeError, McapError, McapLog
 from ..io.records import plain
 from .rundata import RunData
 
@@ -269,6 +274,32 @@ def control_map_summary(run: RunData) -> dict[str, Any] | None:
     }
 
 
+def _last_shard_status(path: str) -> dict[int, Any]:
+    """The last ``ShardStatus`` of each shard in the log (as far as it reads)."""
+    last: dict[int, Any] = {}
+    try:
+        with McapLog(path) as log:
+            for message in log.messages(topics.SHARD_STATUS):
+                status = message.decoded
+                if int(status.shard_id) not in last or int(status.step) >= int(last[int(status.shard_id)].step):
+                    last[int(status.shard_id)] = status
+    except (McapError, McapDecodeError, OSError):
+        pass                    # a damaged log: what was read before the damage
+    return last
+
+
+def controller_summary(run: RunData) -> dict[str, Any]:
+    """Who steered the masters: ``name`` (``swimmers.controller``), ``nodes`` (for ``external``:
+    the nodes the shards last saw publishing ControlAction), ``naive_fallbacks`` (iterations summed
+    over shards whose masters swam ô = T̂ for want of the controller's answer) from each shard's
+    last ShardStatus (``shards_reporting`` of them; logs older than these fields count 0)."""
+    statuses = _last_shard_status(run.path)
+    return {"name": run.parameters.get("swimmers", {}).get("controller", "adversarial_q"),
+            "nodes": sorted({str(n) for st in statuses.values() for n in getattr(st, "controller_nodes", [])}),
+            "naive_fallbacks": int(sum(int(getattr(st, "control_fallbacks", 0)) for st in statuses.values())),
+            "shards_reporting": len(statuses)}
+
+
 def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) -> dict[str, Any]:
     """The run's summary as a JSON-ready dict (see the module docstring)."""
     tau = run.tau_omega
@@ -304,6 +335,7 @@ def summarize(run: RunData, *, steady_from: float = 0.5, figures: Any = None) ->
         "topics": dict(run.topic_counts),
         # messages the graph refused: {"total": n, "<node> <topic> <reason>": n} (logged when n > 0)
         "rejected_messages": run.parameters.get("rejected_messages", {"total": 0}),
+        "controller": controller_summary(run),
     }
     if figures is not None:
         summary["figures"] = {name: Path(p).name for name, p in figures.made.items()}
@@ -336,6 +368,7 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         f"- steady window: arrivals from t = {_number(summary['steady_state_from'], 4)} "
         f"({_number(summary['steady_state_from_tau_omega'], 1)} τ_Ω, fraction "
         f"{summary['steady_state_fraction']:g} of the run)",
+        _controller_line(summary.get("controller") or {}),
         "", "## Mean arrival time ⟨T⟩ (steady window)", "",
         "| swimmers | arrivals (window / all) | ⟨T⟩/τ_Ω | 95 % interval | exponential tail τ/τ_Ω |",
         "|---|---|---|---|---|",
@@ -379,6 +412,14 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         lines += [f"- {name}: not drawn ({why})" for name, why in summary.get("figures_skipped", {}).items()]
         lines.append("")
     return "\n".join(lines)
+
+
+def _controller_line(controller: Mapping[str, Any]) -> str:
+    """``- controller: external (/naive_controller); 3 iteration(s) fell back to ô = T̂``."""
+    nodes = f" ({', '.join(controller['nodes'])})" if controller.get("nodes") else ""
+    fallbacks = controller.get("naive_fallbacks", 0)
+    return (f"- controller: {controller.get('name', '?')}{nodes}"
+            + (f"; {fallbacks} iteration(s) fell back to ô = T̂ (no answer in time)" if fallbacks else ""))
 
 
 def _interval(values: Any) -> str:

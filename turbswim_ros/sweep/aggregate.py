@@ -476,7 +476,14 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
                                                                     f" — {variant}")
                                 + f": Ṽ_s = {chosen[0]:g}, B̃ = {chosen[1]:g}")
                 files[f"learning{suffix}"] = lpath
-    summary = {"folder": str(folder), "points": len(rows), "missing": missing,
+    from .evaluation import evaluation_groups, evaluation_markdown
+
+    evaluated = evaluation_groups(rows)          # the frozen-policy phase, where it has run
+    if evaluated:
+        files["evaluation_md"] = out / "evaluation_table.md"
+        files["evaluation_md"].write_text(evaluation_markdown(evaluated), encoding="utf-8")
+        files["evaluation_csv"] = write_table(out / "evaluation_table.csv", evaluated, cell=_cell)
+    summary = {"folder": str(folder), "points": len(rows), "missing": missing, "evaluation": evaluated,
                "groups": [asdict(g) for g in groups], "rows": [asdict(r) for r in rows],
                "files": {k: str(v) for k, v in files.items()}}
     js = out / "aggregate.json"
