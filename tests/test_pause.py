@@ -21,6 +21,9 @@ from processes import children, command_line
 from test_graph import (assert_same_learning, engine_reference, extract, launch_command,
                         wait_for_lockstep, write_config)
 
+# slow (three 30-s pauses of real graph runs: about 3.5 min): `make test-slow` runs it, `make test` leaves it out (pytest.ini)
+pytestmark = pytest.mark.slow
+
 PAUSE_S = 30.0
 TIMEOUT_S = 90.0            # graph.timeout_s: longer than the pause
 STEPS = 1200                # long enough that the pause falls in the middle of the run

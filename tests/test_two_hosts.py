@@ -45,6 +45,9 @@ from typing import Iterator, Sequence
 
 import pytest
 
+# slow (three two-namespace graph runs: about 1.5 min): `make test-slow` runs it, `make test` leaves it out (pytest.ini)
+pytestmark = pytest.mark.slow
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ENV_SCRIPT = REPO_ROOT / "tools" / "env.sh"
 NETNS_SCRIPT = REPO_ROOT / "tools" / "netns.sh"

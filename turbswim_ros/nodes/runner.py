@@ -240,6 +240,40 @@ def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
     return status
 
 
+class _Tolerant:
+    """A text stream whose writes never raise once its reader is gone (a killed launcher's pipe)."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except (BrokenPipeError, OSError, ValueError):
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def tolerate_lost_output() -> None:
+    """Keep a node alive, and its shutdown path whole, when its stdout/stderr reader dies.
+
+    ``launch_graph`` reads the nodes' output through pipes: when it is killed,
+    a node's next line would raise ``BrokenPipeError`` (or, with SIGPIPE at its
+    default, kill it), possibly between a launcher's death and the learner's
+    finishing of its log. SIGPIPE is ignored and the streams swallow the error.
+    """
+    signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+    sys.stdout, sys.stderr = _Tolerant(sys.stdout), _Tolerant(sys.stderr)
+
+
 def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[str] | None = None) -> int:
     """Initialise rclpy, build the node with ``factory(stop)``, call its ``run()``; return the exit status.
 
@@ -255,6 +289,7 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     stop = StopFlag()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, stop.handler)
+    tolerate_lost_output()
     die_with_parent()
     node = None
     status = EXIT_OK
