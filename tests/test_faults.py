@@ -180,6 +180,20 @@ def test_more_swimmers_than_memory_are_refused_naming_the_parameters(tmp_path, c
     assert np.isclose(preflight.memory_needed(2, 32, 0), preflight.BYTES_PER_GRID_POINT * 32**2)
 
 
+def fill_up(path) -> None:
+    """Write until the file system is full (the learner keeps writing meanwhile: no size is known)."""
+    import os
+
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        while True:
+            os.write(fd, b"\1" * 65536)
+    except OSError:                      # ENOSPC: full, which is what the test wants
+        pass
+    finally:
+        os.close(fd)
+
+
 def test_a_disk_that_fills_under_the_graph_stops_it_in_one_line(spawn_built, ros_built, tmp_path, tmpfs):
     """The learner names the path and the OS error once, no traceback, no temporary checkpoint."""
     import time
@@ -197,8 +211,7 @@ def test_a_disk_that_fills_under_the_graph_stops_it_in_one_line(spawn_built, ros
         if "[learner] t =" in line or not line:
             break
     assert "[learner] t =" in lines[-1], "the graph did not start:\n" + "".join(lines[-30:])
-    free = __import__("shutil").disk_usage(output).free
-    (output / "ballast").write_bytes(b"\1" * max(0, free - 8 * 1024))
+    fill_up(output / "ballast")
     try:
         rest, err = process.communicate(timeout=150)
     except subprocess.TimeoutExpired:
