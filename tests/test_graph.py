@@ -392,6 +392,8 @@ def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_buil
     got, info = extract(run_built, tmp_path, tmp_path / "runs" / "orphaned")
     assert info["counts"].get(topics.STATE_CHANGES, 0) >= 2 * 40, (
         "the orphaned learner must have closed its log with the iterations it recorded")
+    assert (tmp_path / "runs" / "orphaned" / "learner_checkpoint.npz").is_file(), (
+        "the orphaned learner must checkpoint Q (its close ran to the end)")
 
 
 def test_learner_resumes_from_a_checkpoint(run_built, ros_built, tmp_path):

@@ -46,6 +46,8 @@ def script_module(executable: str) -> str | None:
 def declared_parameters(executable: str) -> set[str]:
     """The ROS parameter names the node behind ``executable`` declares (empty: not a ROS node)."""
     module = script_module(executable)
+    if module == "turbswim_ros.cli.spinup":                  # a tool that reads the run file's names
+        return accepted_parameters()
     if module is None or not module.startswith("turbswim_ros.nodes."):
         return set()
     path = ROOT / (module.replace(".", "/") + ".py")

@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -67,37 +68,46 @@ def cached_flow_path(flow_section: Mapping[str, Any], run: Mapping[str, Any]) ->
 
 
 def spin_up(flow_section: Mapping[str, Any], run: Mapping[str, Any], path: Path,
-            progress: Callable[[str], None] | None = None) -> Path:
+            progress: Callable[[str], None] | None = None, *, start: Flow | None = None,
+            report_every: float | None = None, every: int = 10) -> dict[str, float]:
     """Spin a flow up to its statistically steady state, measure its statistics, save it to ``path``.
 
     The forcing stream of a spin-up comes from the flow section's own ``seed``
     (not the run seed), so every run with these flow parameters shares it.
+    ``start`` continues a flow already built (``spinup --resume``). Progress
+    lines every ``report_every`` time units (default: ten over the spin-up).
     The file is written under a temporary name and renamed, so concurrent
-    runs never read a half-written flow.
+    runs never read a half-written flow. Returns the reference statistics.
     """
-    flow = Flow(flow_section)
+    flow = Flow(flow_section) if start is None else start
     say = progress or (lambda text: None)
-    say(f"spinning up a {flow.dim}D flow of {flow.n}^{flow.dim} for t = {run['spinup_time']:g}, "
-        f"then averaging over {run['spinup_average']:g} (cached in {path})")
-    report_every = max(run["spinup_time"] + run["spinup_average"], 1e-9) / 10
-    next_report = [flow.time + report_every]
+    total = run["spinup_time"] + run["spinup_average"]
+    say(f"spinning up a {flow.dim}D flow of {flow.n}^{flow.dim} from t = {flow.time:g} for "
+        f"{run['spinup_time']:g}, then averaging over {run['spinup_average']:g} (saved to {path})")
+    interval = report_every if report_every else max(total, 1e-9) / 10
+    next_report = [flow.time + interval]
+    wall = time.perf_counter()
 
     def report(f: Flow) -> None:
         if f.time >= next_report[0]:
             d = f.diagnostics()
             say(f"  spin-up t = {f.time:8.2f}: u_rms = {d['u_rms']:.4g}, ω_rms = {d['omega_rms']:.4g}, "
-                f"R_λ = {d['reynolds_lambda']:.4g}")
-            next_report[0] += report_every
+                f"R_λ = {d['reynolds_lambda']:.4g}, k_max η = {d['kmax_eta']:.3g}, dt = {d['dt']:.3g} "
+                f"({time.perf_counter() - wall:.0f} s)")
+            next_report[0] += interval
 
     flow.run(run["spinup_time"], report)
-    stats = flow.measure_reference_statistics(run["spinup_average"], callback=report)
+    stats = flow.measure_reference_statistics(run["spinup_average"], every=every, callback=report)
     say(f"  reference statistics: u_rms = {stats['u_rms']:.4g}, ω_rms = {stats['omega_rms']:.4g}, "
         f"R_λ = {stats['reynolds_lambda']:.4g}")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-    flow.save(partial)
-    os.replace(partial, path)
-    return path
+    try:
+        flow.save(partial)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return stats
 
 
 def build_flow(flow_section: Mapping[str, Any], run: Mapping[str, Any], rng: np.random.Generator,

@@ -388,10 +388,32 @@ class LearnerNode(GraphNode):
         return parts
 
     def close(self) -> None:
-        """Finish the MCAP file, checkpoint Q, write the outputs and summary (idempotent; on signals too)."""
+        """Finish the MCAP file, checkpoint Q, write the outputs and summary (idempotent; on signals too).
+
+        The log, the checkpoint and the outputs take milliseconds and are
+        shielded from a second Ctrl-C; the summary, which can take seconds, is
+        what that second signal skips (``cli.report`` writes it from the log).
+        """
         if self._closed:
             return
         self._closed = True
+        try:
+            with self.stop.shielded():
+                self._write_outputs()
+            if self._output_error:
+                return                           # no summary from a log the disk cut short
+            from ..report.run_report import write_report
+
+            try:
+                write_report(self.recorder.path, self.folder, figures=False)
+            except Exception as exc:           # a summary must never cost the log or the checkpoint
+                self.get_logger().error(f"no summary written: {type(exc).__name__}: {exc}")
+        except KeyboardInterrupt:
+            self.get_logger().warning(
+                f"summary skipped (second signal); the log is complete: python -m turbswim_ros.cli.report "
+                f"{self.recorder.path} --out {self.folder}")
+
+    def _write_outputs(self) -> None:
         for write in (lambda: self.recorder.close(rejected=rejected_record(self.rejection_counts())),
                       self._checkpoint, lambda: run_folder.write_run_outputs(
                           self.folder, self.arrivals, self.learner, self.flow_diagnostics)):
@@ -401,14 +423,6 @@ class LearnerNode(GraphNode):
                 if not self._output_error:                           # said once, not per file
                     self._output_error = output_error(exc, self.recorder.path)
                     self.get_logger().error(self._output_error)
-        if self._output_error:
-            return                               # no summary from a log the disk cut short
-        from ..report.run_report import write_report
-
-        try:
-            write_report(self.recorder.path, self.folder, figures=False)
-        except Exception as exc:               # a summary must never cost the log or the checkpoint
-            self.get_logger().error(f"no summary written: {type(exc).__name__}: {exc}")
 
 
 def output_error(exc: OSError, folder: Any) -> str:

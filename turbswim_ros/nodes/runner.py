@@ -26,9 +26,10 @@ Exit status (``launch_graph`` reports it): 0 done or stopped by a signal,
 the parameter and its allowed range).
 
 Orphans (:mod:`turbswim_ros.lifetime`). A node started by ``launch_graph``
-asks the kernel for SIGTERM when the launcher dies, even by SIGKILL, so it
-stops at its next safe point instead of waiting for peers that will never
-come. Once a node's work is done, SIGINT and SIGTERM get their default action
+asks the kernel for a notice (SIGHUP) when the launcher dies, even by
+SIGKILL, so it stops at its next safe point instead of waiting for peers that
+will never come; the notice, repeated once per launcher thread, never
+escalates like a second Ctrl-C. Once a node's work is done, SIGINT and SIGTERM get their default action
 back and the exit is bounded (``lifetime.guard_exit``).
 """
 
@@ -46,7 +47,7 @@ from rclpy.node import Node
 
 from ..core.iteration import ProtocolError
 from ..core.params import ParameterError
-from ..lifetime import die_with_parent, guard_exit
+from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
 from .graph_io import Rejected
 from .input_checks import Rejections
 
@@ -69,18 +70,47 @@ class Interrupted(Exception):
 
 
 class StopFlag:
-    """Set by the signal handlers; read by the spin loop."""
+    """Set by the signal handlers; read by the spin loop.
+
+    A second SIGINT/SIGTERM (a person who will not wait) raises
+    ``KeyboardInterrupt`` at once, except inside :meth:`shielded` (the
+    finishing of a log, milliseconds), where it is acted on when the block
+    ends. The launcher's death (:meth:`parent_died`) never escalates: its
+    notice may come several times (:mod:`turbswim_ros.lifetime`).
+    """
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        self._shielded = 0
+        self._pending = False
 
     def __bool__(self) -> bool:
         return self.signal is not None
 
     def handler(self, signum: int, frame: Any) -> None:
-        if self.signal is not None:
+        if self.signal is None:
+            self.signal = signum
+        elif self._shielded:
+            self._pending = True
+        else:
             raise KeyboardInterrupt
-        self.signal = signum
+
+    def parent_died(self) -> None:
+        """The launcher is gone: stop at the next safe point (like a first Ctrl-C)."""
+        if self.signal is None:
+            self.signal = PARENT_DEATH_SIGNAL
+
+    @contextmanager
+    def shielded(self):
+        """A block that a second signal does not cut short (it raises ``KeyboardInterrupt`` after)."""
+        self._shielded += 1
+        try:
+            yield
+        finally:
+            self._shielded -= 1
+        if self._pending and not self._shielded:
+            self._pending = False
+            raise KeyboardInterrupt
 
 
 class GraphNode(Node):
@@ -290,7 +320,7 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, stop.handler)
     tolerate_lost_output()
-    die_with_parent()
+    die_with_parent(stop.parent_died)
     node = None
     status = EXIT_OK
     try:

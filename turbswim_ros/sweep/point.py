@@ -215,6 +215,10 @@ WORKER_ENV = "TURBSWIM_SWEEP_WORKER"
 """Set by the sweep task: the Dask worker's address (recorded in the marker as ``worker``)."""
 
 
+def _interrupt() -> None:
+    raise KeyboardInterrupt
+
+
 def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO = sys.stderr) -> int:
     """Run the point in ``folder`` (its ``point.yaml``/``point.json``) to completion; 0 when done.
 
@@ -224,7 +228,7 @@ def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO =
     completed marker are written here, from the MCAP log. A SIGINT stops the run without a marker.
     """
     signal.signal(signal.SIGINT, signal.default_int_handler)   # even if the worker ignores SIGINT
-    die_with_parent(signal.SIGINT)   # a worker that dies stops its point like a Ctrl-C
+    die_with_parent(_interrupt)      # a worker that dies stops its point like a Ctrl-C
     folder = Path(folder)
     meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
     started = wallclock.perf_counter()

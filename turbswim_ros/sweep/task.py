@@ -14,8 +14,8 @@ waits for it, polling twice a second whether the point is still wanted:
   cluster the sweep does not own.
 
 If the worker process itself dies (killed, lost host), the point process gets
-SIGINT from the kernel (:func:`~turbswim_ros.lifetime.die_with_parent`, keyed
-on the worker's pid) and the scheduler reruns the task elsewhere. A point
+the kernel's parent-death notice (:func:`~turbswim_ros.lifetime.die_with_parent`,
+keyed on the worker's pid), which it takes as a Ctrl-C, and the scheduler reruns the task elsewhere. A point
 process that fails raises :class:`PointFailed`, which Dask retries
 (``retries=`` on submit) before the driver counts the point as failed.
 

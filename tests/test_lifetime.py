@@ -1,0 +1,95 @@
+"""A child's lifetime tied to its launcher: the parent-death notice is taken once, never as a second Ctrl-C.
+
+Law (``turbswim_ros.lifetime``): the kernel sends the parent-death signal at
+the exit of the launcher thread that started the child, and again at the exit
+of each thread the child is then reparented to. A SIGKILLed ``launch_graph``
+sent every node SIGTERM twice; taken as a person's second Ctrl-C it cut the
+learner's log short. Here the repeat is made deterministic: the child is
+started from a thread that exits first, then the launcher exits.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from turbswim_ros.nodes.runner import StopFlag
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux only")
+
+CHILD = textwrap.dedent("""
+    import signal, sys, time
+    from turbswim_ros.lifetime import PARENT_DEATH_SIGNAL, die_with_parent
+
+    calls, notices = [], []
+    def on_death():
+        calls.append(time.monotonic())
+    assert die_with_parent(on_death)
+    inner = signal.getsignal(PARENT_DEATH_SIGNAL)
+    def counting(signum, frame):                 # every notice the kernel sends, before the dedup
+        notices.append(signum)
+        inner(signum, frame)
+    signal.signal(PARENT_DEATH_SIGNAL, counting)
+    print("ready", flush=True)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and len(notices) < 2:
+        time.sleep(0.01)
+    time.sleep(0.2)
+    with open(sys.argv[1], "w") as out:
+        out.write(f"{len(notices)} {len(calls)}")
+""")
+
+LAUNCHER = textwrap.dedent("""
+    import os, subprocess, sys, threading, time
+    from turbswim_ros.lifetime import PARENT_ENV
+
+    env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
+    def start():                                 # this thread is the child's "parent thread"
+        child = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]], env=env,
+                                 stdout=subprocess.PIPE, text=True)
+        assert child.stdout.readline().strip() == "ready"   # its notice is armed
+    worker = threading.Thread(target=start)
+    worker.start()
+    worker.join()                                # notice 1: the starting thread has exited
+    time.sleep(1.0)
+    os._exit(0)                                  # notice 2: the launcher itself exits
+""")
+
+
+def test_the_parent_death_notice_repeats_and_is_taken_once(tmp_path):
+    report = tmp_path / "report.txt"
+    launcher = subprocess.run([sys.executable, "-c", LAUNCHER, CHILD, str(report)],
+                              capture_output=True, text=True, timeout=60)
+    assert launcher.returncode == 0, launcher.stderr
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not report.exists():
+        time.sleep(0.05)
+    assert report.exists(), "the orphaned child did not report"
+    time.sleep(0.1)
+    notices, calls = map(int, report.read_text().split())
+    assert notices == 2, f"the kernel sent {notices} parent-death notices, expected 2 (thread, then process)"
+    assert calls == 1, f"on_death ran {calls} times for one launcher's death"
+
+
+def test_a_stop_flag_takes_the_launchers_death_once_and_a_persons_second_signal_as_urgent():
+    stop = StopFlag()
+    stop.parent_died()
+    stop.parent_died()                           # repeated notices never raise
+    assert stop and stop.signal == signal.SIGHUP
+    with pytest.raises(KeyboardInterrupt):        # a person's Ctrl-C on top of the notice: urgent
+        stop.handler(signal.SIGINT, None)
+
+    stop = StopFlag()
+    stop.handler(signal.SIGINT, None)
+    assert stop.signal == signal.SIGINT
+    finished = []
+    with pytest.raises(KeyboardInterrupt):
+        with stop.shielded():                    # the learner finishing its log
+            stop.handler(signal.SIGINT, None)    # second Ctrl-C: deferred, not raised here
+            finished.append(True)
+    assert finished == [True], "a shielded block must run to its end before the second signal acts"
