@@ -190,8 +190,10 @@ def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_co
 
     # The injector exists before the graph, and the graph waits for it (graph.clock_observers):
     # under load DDS discovery can take longer than the whole run.
+    # pin_publishers false: the checks on contents, behind the publisher pins, are under test
+    # (test_graph_senders.py tests the pins).
     config = write_config(tmp_path, graph={"max_steps": INJECT_STEPS, "log_samples_interval": 0,
-                                           "clock_observers": 1})
+                                           "clock_observers": 1, "pin_publishers": False})
     node = rclpy.create_node("bad_input_injector", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)

@@ -36,8 +36,10 @@ SEED = 20240613
 FUZZ_STEPS = 300
 START_STEP = 40          # inject once the graph has passed this step
 PER_TOPIC = 8            # random-bytes messages and well-typed messages, each, per topic
+# pin_publishers false: the fuzz reaches the deserialization and the checks on contents (with the
+# pins on, every message here would be refused unread as foreign: test_graph_senders.py).
 GRAPH_OVERRIDES = {"max_steps": FUZZ_STEPS, "log_samples_interval": 0, "clock_observers": 1,
-                   "progress_interval": 100}
+                   "progress_interval": 100, "pin_publishers": False}
 
 
 # ---------------------------------------------------------------------------- the rules, without ROS

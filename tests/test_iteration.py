@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from turbswim_ros.core.iteration import (ArrivalJoiner, FlowSide, LearnerSide, ProtocolError, RunClock,
+from turbswim_ros.core.iteration import (ArrivalJoiner, FlowSide, LearnerSide, ProtocolError, RunClock, reward_bound,
                                          ShardReport, merge_arrivals)
 from turbswim_ros.core.learner import Learner
 from turbswim_ros.core.qlearning import StateChanges
@@ -25,13 +25,14 @@ def batch(ids, population, release=0.0, arrival=1.0) -> Arrivals:
                     np.full(ids.size, arrival))
 
 
-def report(shard: int, step: int, num_arrivals: int = 0, final: bool = False, ids=()) -> ShardReport:
+def report(shard: int, step: int, num_arrivals: int = 0, final: bool = False, ids=(), time=None,
+           reward: float = 1.0) -> ShardReport:
     ids = np.asarray(ids, np.uint64)
     n = ids.size
     changes = StateChanges(step, swimmer_id=ids, previous_state=np.zeros(n, np.int64),
                            action=np.zeros(n, np.int64), next_state=np.ones(n, np.int64),
-                           reward=np.ones(n), terminal=np.zeros(n, bool))
-    return ShardReport(shard, step, 0.5 * step, changes, num_arrivals, final)
+                           reward=np.full(n, reward), terminal=np.zeros(n, bool))
+    return ShardReport(shard, step, 0.5 * step if time is None else time, changes, num_arrivals, final)
 
 
 def test_run_clock_ends_at_the_first_step_that_reaches_the_end_time_or_max_steps():
@@ -93,10 +94,46 @@ def test_learner_side_refuses_stale_future_duplicate_and_late_reports():
     with pytest.raises(ProtocolError, match="stale step 0"):
         side.add(report(0, 0))
     side.add(report(0, 1, final=True))
-    side.add(report(1, 1))
-    assert side.process().final, "one shard's final flag ends the iteration's run"
+    with pytest.raises(ProtocolError, match="disagree with shard 0"):
+        side.add(report(1, 1))                   # every shard has t_n and final from the same start
+    side.add(report(1, 1, final=True))
+    assert side.process().final
     with pytest.raises(ProtocolError, match="the run is over"):
         side.add(report(0, 2))
+
+
+def test_learner_side_refuses_what_no_iteration_of_the_run_can_report():
+    """Semantic checks on what enters Q: a time that goes back, a `final` the run's clock denies
+    (or omits where the run ends), a reward beyond the physical bound |R^AD| <= L√d/2."""
+    bound = reward_bound(2, 2 * np.pi)
+    assert bound == pytest.approx(np.pi * np.sqrt(2))
+    assert reward_bound(3, 2 * np.pi) == pytest.approx(np.pi * np.sqrt(3))
+    side = LearnerSide(Learner(4, 2, seed=1), num_shards=1, reward_limit=bound)
+    side.clock, side.dt_max = RunClock(end_time=2.0, max_steps=0), 0.25
+    with pytest.raises(ProtocolError, match="beyond the physical bound"):
+        side.add(report(0, 0, ids=[1], reward=1.01 * bound))
+    with pytest.raises(ProtocolError, match="beyond the physical bound"):
+        side.add(report(0, 0, ids=[1], reward=np.nan))
+    with pytest.raises(ProtocolError, match="before the run's end"):
+        side.add(report(0, 0, final=True, time=1.0))          # 1.0 + dt_max < 2.0: cannot be the last
+    side.add(report(0, 0, ids=[1], reward=-0.99 * bound, time=1.0))
+    side.process()
+    with pytest.raises(ProtocolError, match="not after"):
+        side.add(report(0, 1, time=1.0))
+    with pytest.raises(ProtocolError, match="where the run ends"):
+        side.add(report(0, 1, time=2.0))                      # t >= t_end: this step is the last
+    side.add(report(0, 1, final=True, time=1.8))              # 1.8 + dt >= 2.0 for some dt <= 0.25
+    assert side.process().final
+
+    side = LearnerSide(Learner(4, 2, seed=1), num_shards=1)
+    side.clock, side.dt_max = RunClock(end_time=np.inf, max_steps=2), 0.25
+    with pytest.raises(ProtocolError, match="before the run's end"):
+        side.add(report(0, 0, final=True))
+    side.add(report(0, 0)), side.process()
+    with pytest.raises(ProtocolError, match="where the run ends"):
+        side.add(report(0, 1))                                # the max_steps-th step is final
+    side.add(report(0, 1, final=True))
+    assert side.process().final
 
 
 def test_learner_side_joins_reports_sorted_by_swimmer_id_whatever_their_order():

@@ -39,6 +39,22 @@ def control_action(shard_id: int) -> str:
     return f"/turbswim/shard_{int(shard_id)}/control_action"
 
 
+#: The graph's node names; a node accepts the graph's messages only from publishers of these nodes
+#: (:mod:`turbswim_ros.nodes.senders`), so they are fixed (a namespace of one's own is free).
+FLOW_SOLVER_NODE = "flow_solver"
+LEARNER_NODE = "learner"
+
+
+def shard_node_name(shard_id: int) -> str:
+    """The swimmer node of one shard (``-r __node:=swimmer_<k>``)."""
+    return f"swimmer_{int(shard_id)}"
+
+
+def shard_senders(num_shards: int) -> dict[str, int]:
+    """``{node name: shard id}`` of every swimmer node: the accepted senders of the shards' topics."""
+    return {shard_node_name(k): k for k in range(num_shards)}
+
+
 #: Message type of each fixed topic, as ``pkg/msg/Type``.
 TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",

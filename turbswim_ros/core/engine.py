@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .flow import Flow
-from .iteration import FlowSide, LearnerSide, RunClock, ShardReport, reference_scales
+from .iteration import FlowSide, LearnerSide, RunClock, ShardReport, reference_scales, reward_bound
 from .learner import Learner
 from .params import ParameterError, resolve
 from .qlearning import StateChanges
@@ -199,7 +199,8 @@ class Engine:
         self.start_time = self.flow.time
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
                                   gradient=needs_velocity_gradient(self.sections["swimmers"]))
-        self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False)
+        self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False,
+                                        reward_limit=reward_bound(self.flow.dim, self.flow.length))
 
     @property
     def end_time(self) -> float:

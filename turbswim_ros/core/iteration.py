@@ -28,6 +28,7 @@ rclpy; ``docs/architecture.md`` points here as the one definition of the order.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Iterable
 
@@ -38,7 +39,7 @@ from .qlearning import StateChanges
 from .shard import Arrivals
 
 __all__ = ["ArrivalJoiner", "FlowSide", "IterationResult", "IterationStart", "LearnerSide",
-           "ProtocolError", "RunClock", "ShardReport", "merge_arrivals", "reference_scales"]
+           "ProtocolError", "RunClock", "ShardReport", "merge_arrivals", "reference_scales", "reward_bound"]
 
 
 class ProtocolError(ValueError):
@@ -63,6 +64,23 @@ class RunClock:
     def is_final(self, step: int, time: float, dt: float) -> bool:
         """Whether iteration ``step`` (from ``time`` over ``dt``) is the run's last."""
         return time + dt >= self.end_time or (self.max_steps > 0 and step + 1 == self.max_steps)
+
+    def check_final(self, step: int, time: float, final: bool, dt_max: float) -> None:
+        """:class:`ProtocolError` unless ``final`` can be :meth:`is_final` for some ``0 < dt <= dt_max``
+        (the learner checks a shard's claim without knowing ``dt``)."""
+        last_step = self.max_steps > 0 and step + 1 == self.max_steps
+        if final and not (last_step or time + dt_max >= self.end_time):
+            raise ProtocolError(f"final at step {step}, t = {time:.6g}, before the run's end "
+                                f"(t_end = {self.end_time:.6g}, dt <= {dt_max:g})")
+        if not final and (last_step or time >= self.end_time):
+            raise ProtocolError(f"not final at step {step}, t = {time:.6g}, where the run ends "
+                                f"(t_end = {self.end_time:.6g}, max_steps = {self.max_steps})")
+
+
+def reward_bound(dim: int, length: float) -> float:
+    """The largest |R^AD| = | |X^Sl − X^T| − |X − X^T| | of one state change: both distances are
+    minimum-image distances in a periodic box, at most ``(L/2)·√dim``."""
+    return 0.5 * length * math.sqrt(dim)
 
 
 @dataclass(frozen=True)
@@ -222,11 +240,17 @@ class LearnerSide:
     """The learner's part of an iteration: collect every shard's report, join, update Q."""
 
     def __init__(self, learner: Learner, num_shards: int, step: int = 0, *,
-                 close_on_final: bool = True) -> None:
+                 close_on_final: bool = True, reward_limit: float = math.inf) -> None:
         """``close_on_final``: refuse every report after a final iteration (the graph, where a
-        report after the end is an error); the engine passes False, since its caller may step on."""
+        report after the end is an error); the engine passes False, since its caller may step on.
+        ``reward_limit``: the largest |reward| a report may carry (:func:`reward_bound`).
+        :attr:`clock` (with :attr:`dt_max`), once set, checks each report's ``final``."""
         self.learner, self.num_shards, self.step = learner, num_shards, step
         self.close_on_final = close_on_final
+        self.reward_limit = reward_limit
+        self.clock: RunClock | None = None
+        self.dt_max = math.inf
+        self.last_time = -math.inf                # t of the last iteration processed
         self.reports: dict[int, ShardReport] = {}
         self.finished = False
         self.arrivals = ArrivalJoiner(step)
@@ -242,6 +266,19 @@ class LearnerSide:
             raise ProtocolError(f"{when} step {report.step}; the learner is at step {self.step}")
         if report.shard_id in self.reports:
             raise ProtocolError("a second message of this shard for this step")
+        first = next(iter(self.reports.values()), None)
+        if first is not None and (report.time != first.time or report.final != first.final):
+            raise ProtocolError(f"t = {report.time!r}, final = {report.final} disagree with shard "
+                                f"{first.shard_id}'s report of this step (t = {first.time!r}, final = {first.final})")
+        if not report.time > self.last_time:
+            raise ProtocolError(f"t = {report.time!r} not after the last iteration's t = {self.last_time!r}")
+        if self.clock is not None:
+            self.clock.check_final(report.step, report.time, report.final, self.dt_max)
+        reward = report.changes.reward
+        if len(reward) and not (np.abs(reward) <= self.reward_limit).all():
+            worst = float(reward[np.argmax(np.where(np.isfinite(reward), np.abs(reward), np.inf))])
+            raise ProtocolError(f"reward {worst!r} beyond the physical bound ±{self.reward_limit:.6g} "
+                                "(|R^AD| <= L√d/2 for minimum-image distances)")
 
     def add(self, report: ShardReport) -> None:
         """Take one shard's report of the current iteration (checked with :meth:`check`)."""
@@ -268,6 +305,7 @@ class LearnerSide:
         final = any(r.final for r in reports)
         self.arrivals.expect(n, {r.shard_id: r.num_arrivals for r in reports})
         self.reports = {}
+        self.last_time = reports[0].time
         self.step = n + 1
         self.finished = final and self.close_on_final
         return IterationResult(n, reports[0].time, final, changes, applied, reports)

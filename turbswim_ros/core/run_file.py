@@ -79,6 +79,10 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
               "solver waits for before iteration 0, e.g. 1 for a monitor or `ros2 bag record` "
               "started beside the graph, so that it misses nothing (0: do not wait)", kind="int",
               low=0),
+    Parameter("pin_publishers", True, "accept the graph's messages only from its own nodes (flow_solver, "
+              "learner, swimmer_<k>), one publisher per name pinned by GID at its first message; false: "
+              "from any publisher on the domain (a stand-in node of another name; the checks on "
+              "contents still apply)", kind="bool"),
     Parameter("control_timeout_s", 2.0, "longest wait of a shard for its external controller's "
               "ControlAction; then a warning and the naive fallback ô = T̂ for that step", unit="s",
               low=0.0, low_open=True),

@@ -57,6 +57,7 @@ class FlowSolver(GraphNode):
         self._msg = {"samples": FlowSamples, "diagnostics": FlowDiagnostics,
                      "snapshot": VorticitySnapshot}
         self.sections, given = declare_sections(self, SECTIONS)
+        self.require_name(topics.FLOW_SOLVER_NODE)
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
         run, graph = self.sections["run"], self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
@@ -83,7 +84,8 @@ class FlowSolver(GraphNode):
         self.reference_publisher = self.create_publisher(FlowDiagnostics, topics.FLOW_REFERENCE,
                                                          latched_qos())
         self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
-        self.subscribe(SampleRequest, topics.SAMPLE_REQUESTS, self.on_request, lockstep)
+        self.subscribe(SampleRequest, topics.SAMPLE_REQUESTS, self.on_request, lockstep,
+                       senders=topics.shard_senders(self.num_shards))
 
         self.step = 0
         self.requests: dict[int, np.ndarray] = {}
@@ -125,6 +127,7 @@ class FlowSolver(GraphNode):
         try:
             positions = positions_from_request(msg, num_shards=self.num_shards, dim=self.dim,
                                                counts=self.counts, length=self.flow.length)
+            self.check_sender(int(msg.shard_id))
             check_step(int(msg.step), self.step)
             if int(msg.shard_id) in self.requests:
                 raise Rejected("a second request of this shard for this step")
@@ -186,6 +189,7 @@ class FlowSolver(GraphNode):
             if start.final:
                 break
         self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))     # the end, t_N
+        self.spin_for(0.3)           # take (and count) what still waits in the readers: no shard asks now
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
                                f"{self.closing_counts()}; {self.timings()}")
         self.wait_all_acked(self.sample_publishers + [self.clock_publisher, self.diagnostics_publisher,

@@ -32,11 +32,12 @@ import numpy as np
 
 from .graph_io import Rejected
 
-REASONS = ("unreadable", "stale", "future", "duplicate", "unexpected", "wrong shard", "wrong size",
+REASONS = ("foreign", "unreadable", "stale", "future", "duplicate", "unexpected", "wrong shard", "wrong size",
            "non-finite", "out of range", "invalid")
 """The reasons a rejection is counted under (the last one catches everything else)."""
 
 _PATTERNS = (
+    ("foreign", re.compile(r"foreign publisher", re.I)),
     ("unreadable", re.compile(r"unreadable|deserializ", re.I)),
     ("stale", re.compile(r"\bstale\b", re.I)),
     ("future", re.compile(r"\bfuture\b", re.I)),
@@ -46,7 +47,8 @@ _PATTERNS = (
     ("wrong size", re.compile(r"entries, expected|Q is \d|dimension|num_fields|num_swimmers|num_shards"
                               r"|shape", re.I)),
     ("non-finite", re.compile(r"non-finite|not finite|nan|inf", re.I)),
-    ("out of range", re.compile(r"outside|not positive|precedes|not unit|population|far outside", re.I)),
+    ("out of range", re.compile(r"outside|not positive|precedes|not unit|population|far outside|beyond"
+                                r"|before the run's end|where the run ends|not after", re.I)),
 )
 
 

@@ -42,7 +42,8 @@ from std_msgs.msg import String
 
 from .. import topics
 from ..core.engine import split_seeds
-from ..core.iteration import LearnerSide, ProtocolError, ShardReport
+from ..core.grid import BOX_LENGTH
+from ..core.iteration import LearnerSide, ProtocolError, RunClock, ShardReport, reward_bound
 from ..core.params import ParameterError
 from ..core.progress import ProgressPrinter, RunProgress
 from ..core.shard import shard_bounds
@@ -83,6 +84,7 @@ class LearnerNode(GraphNode):
                        "ShardStatus": interfaces.ShardStatus, "VorticitySnapshot": interfaces.VorticitySnapshot}
         self._QMatrix = QMatrix
         self.sections, self.given = declare_sections(self, SECTIONS)
+        self.require_name(topics.LEARNER_NODE)
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
         output_dir = declare_node_parameter(self, OUTPUT_DIR)
         resume = declare_node_parameter(self, RESUME)
@@ -99,7 +101,8 @@ class LearnerNode(GraphNode):
         for line in made.warnings:
             self.get_logger().warning(line)
         self.learner = made.learner
-        self.side = LearnerSide(self.learner, self.num_shards)
+        self.side = LearnerSide(self.learner, self.num_shards,
+                                reward_limit=reward_bound(self.sections["flow"]["dimension"], BOX_LENGTH))
 
         # The run folder and its log.
         if output_dir:
@@ -117,8 +120,8 @@ class LearnerNode(GraphNode):
         self.clock_matcher = ClockMatcher()
         self.shard_rejections: dict[int, dict[str, dict[str, int]]] = {}   # from each shard's last status
         self.reference_seen = False
-        self.graph_nodes = {"flow_solver", NODE_NAME, self.get_name(), "naive_controller",
-                            *(f"swimmer_{k}" for k in range(self.num_shards))}
+        self.graph_nodes = {topics.FLOW_SOLVER_NODE, topics.LEARNER_NODE, "naive_controller",
+                            *topics.shard_senders(self.num_shards)}
         self.recorder = GraphRecorder(self.folder, self.sections, self.policy, topics.type_of)
         self._encoder = MessageEncoder()
         self._closed = False
@@ -139,25 +142,30 @@ class LearnerNode(GraphNode):
         self.q_publisher = self.create_publisher(QMatrix, topics.Q_MATRIX, q_qos())
         self.recorder.register(topics.Q_MATRIX, q_qos())
         self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched)
-        self._subscribe(topics.STATE_CHANGES, StateChanges, lockstep, self.on_state_changes)
-        self._subscribe(topics.ARRIVALS, Arrivals, lockstep, self.on_arrivals)
-        self._subscribe(topics.FLOW_REFERENCE, FlowDiagnostics, latched, self.on_reference)
-        self._subscribe(topics.PARAMETERS, String, latched_qos(depth=100), self.on_parameters)
-        self._subscribe(topics.FLOW_DIAGNOSTICS, FlowDiagnostics, lockstep, self.on_diagnostics)
-        self._subscribe(topics.CLOCK, Clock, lockstep, self.on_clock)
-        self._subscribe(topics.VORTICITY_SNAPSHOT, interfaces.VorticitySnapshot, lockstep, self.on_snapshot)
-        self._subscribe(topics.SWIMMER_STATES, interfaces.SwimmerStates, lockstep, self.on_swimmer_states)
-        self._subscribe(topics.SHARD_STATUS, interfaces.ShardStatus, lockstep, self.on_shard_status)
+        shards, flow = topics.shard_senders(self.num_shards), {topics.FLOW_SOLVER_NODE: "flow"}
+        self._subscribe(topics.STATE_CHANGES, StateChanges, lockstep, self.on_state_changes, shards)
+        self._subscribe(topics.ARRIVALS, Arrivals, lockstep, self.on_arrivals, shards)
+        self._subscribe(topics.FLOW_REFERENCE, FlowDiagnostics, latched, self.on_reference, flow)
+        self._subscribe(topics.PARAMETERS, String, latched_qos(depth=100), self.on_parameters,
+                        {name: name for name in self.graph_nodes})
+        self._subscribe(topics.FLOW_DIAGNOSTICS, FlowDiagnostics, lockstep, self.on_diagnostics, flow)
+        self._subscribe(topics.CLOCK, Clock, lockstep, self.on_clock, flow)
+        self._subscribe(topics.VORTICITY_SNAPSHOT, interfaces.VorticitySnapshot, lockstep, self.on_snapshot, flow)
+        self._subscribe(topics.SWIMMER_STATES, interfaces.SwimmerStates, lockstep, self.on_swimmer_states,
+                        shards)
+        self._subscribe(topics.SHARD_STATUS, interfaces.ShardStatus, lockstep, self.on_shard_status, shards)
         if graph["log_samples_interval"]:
-            traffic = [(topics.SAMPLE_REQUESTS, interfaces.SampleRequest)]
-            traffic += [(topics.flow_samples(k), interfaces.FlowSamples) for k in range(self.num_shards)]
+            traffic = [(topics.SAMPLE_REQUESTS, interfaces.SampleRequest, shards)]
+            traffic += [(topics.flow_samples(k), interfaces.FlowSamples, flow) for k in range(self.num_shards)]
             if self.sections["swimmers"]["controller"] == "external":
-                traffic += [(topics.control_observation(k), interfaces.ControlObservation)
+                traffic += [(topics.control_observation(k), interfaces.ControlObservation,
+                             {topics.shard_node_name(k): k}) for k in range(self.num_shards)]
+                traffic += [(topics.control_action(k), interfaces.ControlAction, None)
                             for k in range(self.num_shards)]
-                traffic += [(topics.control_action(k), interfaces.ControlAction) for k in range(self.num_shards)]
-            for topic, msg_type in traffic:
+            for topic, msg_type, senders in traffic:
                 self._subscribe(topic, msg_type, lockstep,
-                                lambda data, topic=topic, kind=msg_type: self.on_traffic(topic, kind, data))
+                                lambda data, topic=topic, kind=msg_type: self.on_traffic(topic, kind, data),
+                                senders)
 
         self.parameters_publisher.publish(fill(String(), parameters_record(
             self.get_name(), {**self.sections, "num_shards": self.num_shards,
@@ -168,14 +176,16 @@ class LearnerNode(GraphNode):
                                f"logging to {self.recorder.path}")
 
     # -- subscriptions -----------------------------------------------------------
-    def _subscribe(self, topic: str, msg_type: Any, qos: Any, callback: Callable[[bytes], None]) -> None:
-        """A raw subscription (the log keeps the bytes as received) that never crashes the node."""
+    def _subscribe(self, topic: str, msg_type: Any, qos: Any, callback: Callable[[bytes], None],
+                   senders: dict[str, Any] | None) -> None:
+        """A raw subscription (the log keeps the bytes as received) that never crashes the node and
+        takes only ``senders``' messages (None: any publisher's, a controller's topic)."""
         self.recorder.register(topic, qos)
 
         def timed(data: bytes) -> None:
             with self.timed("log"):
                 callback(data)
-        self.subscribe(msg_type, topic, timed, qos, raw=True)
+        self.subscribe(msg_type, topic, timed, qos, raw=True, senders=senders)
 
     @contextlib.contextmanager
     def _checking(self, what: str, topic: str) -> Iterator[None]:
@@ -204,6 +214,10 @@ class LearnerNode(GraphNode):
         self.reference_seen = True
         self.tau_omega = 1.0 / float(msg.omega_rms)
         self.start_time = self.time = float(msg.time)
+        # the flow solver's clock, computed as it does: `final` is checked against it
+        self.side.clock = RunClock(self.start_time + self.sections["run"]["duration"] * self.tau_omega,
+                                   self.graph["max_steps"])
+        self.side.dt_max = float(self.sections["flow"]["dt_max"])
         self.recorder.set_reference(reference_parameters(msg.u_rms, msg.omega_rms, self.tau_omega,
                                                          self.sections["flow"]["dimension"], self.start_time),
                                     nanoseconds_from_time(self.start_time))
@@ -217,6 +231,8 @@ class LearnerNode(GraphNode):
             raise Rejected(str(exc)) from None
         if not record:
             raise Rejected("a parameters message that names no node")
+        if self.sender is not None and set(record) != {self.sender}:
+            raise Rejected(f"a parameters record of {sorted(record)} sent by {self.sender}")
         strangers = sorted(set(record) - self.graph_nodes)
         if strangers:
             raise Rejected(f"a parameters record of {strangers}, not a node of this graph "
@@ -255,17 +271,21 @@ class LearnerNode(GraphNode):
         self.recorder.write(topics.VORTICITY_SNAPSHOT, data)
 
     def on_swimmer_states(self, data: bytes) -> None:
-        self.checks.swimmer_states(self._decode(data, "SwimmerStates"), self.side.step)
+        msg = self._decode(data, "SwimmerStates")
+        self.check_sender(int(msg.shard_id))
+        self.checks.swimmer_states(msg, self.side.step)
         self.recorder.write(topics.SWIMMER_STATES, data)
 
     def on_shard_status(self, data: bytes) -> None:
         msg = self._decode(data, "ShardStatus")
+        self.check_sender(int(msg.shard_id))
         self.checks.shard_status(msg, self.side.step)
         self.shard_rejections[int(msg.shard_id)] = rejections_from_status(msg)
         self.recorder.write(topics.SHARD_STATUS, data)
 
     def on_traffic(self, topic: str, msg_type: Any, data: bytes) -> None:
         msg = self._decode(data, msg_type)
+        self.check_sender(int(msg.shard_id))
         if self.policy.samples(int(msg.step)):
             self.checks.sample_traffic(topic, msg, self.side.step)
             self.recorder.sample_traffic(topic, data)
@@ -274,6 +294,7 @@ class LearnerNode(GraphNode):
         msg = self._decode(data, "StateChanges")
         space = self.state_space
         with self._checking(f"StateChanges(step {msg.step}, shard {msg.shard_id})", topics.STATE_CHANGES):
+            self.check_sender(int(msg.shard_id))
             changes = state_changes_from_message(msg, num_shards=self.num_shards, bounds=self.bounds,
                                                  num_states=space.num_states, num_actions=space.num_actions)
             if not math.isfinite(msg.time) or msg.time < 0:
@@ -288,6 +309,7 @@ class LearnerNode(GraphNode):
         msg = self._decode(data, "Arrivals")
         step, shard = int(msg.step), int(msg.shard_id)
         with self._checking(f"Arrivals(step {step}, shard {shard})", topics.ARRIVALS):
+            self.check_sender(shard)
             batch = arrivals_from_message(msg, num_shards=self.num_shards, bounds=self.bounds)
             self.side.arrivals.check(step, shard, batch, latest_step=self.side.step + 1)
             self.side.arrivals.add(step, shard, batch)
@@ -367,6 +389,10 @@ class LearnerNode(GraphNode):
         self.get_logger().info(f"done: {n + 1} steps, Q version {self.learner.version}, "
                                f"{len(self.arrivals)} arrivals, {self.closing_counts()}; "
                                f"{self.timings()}")
+
+    def live_parameters(self) -> dict[str, Callable[[Any], None]]:
+        """The progress lines' interval only: everything else shapes the run and its log."""
+        return {"graph.progress_interval": lambda value: self.graph.__setitem__("progress_interval", int(value))}
 
     def _progress(self, steps: int, final: bool) -> None:
         interval = self.graph["progress_interval"]

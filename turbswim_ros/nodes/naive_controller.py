@@ -49,7 +49,8 @@ class NaiveController(GraphNode):
         self.action_publishers = [self.create_publisher(ControlAction, topics.control_action(k), lockstep)
                                   for k in range(self.num_shards)]
         self.observation_subscriptions = [
-            self.subscribe(ControlObservation, topics.control_observation(k), self._answer(k), lockstep)
+            self.subscribe(ControlObservation, topics.control_observation(k), self._answer(k), lockstep,
+                           senders={topics.shard_node_name(k): k})
             for k in range(self.num_shards)]
         self.create_publisher(String, topics.PARAMETERS, latched_qos()).publish(fill(String(), parameters_record(
             self.get_name(), {**sections, "num_shards": self.num_shards})))

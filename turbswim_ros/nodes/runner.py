@@ -35,21 +35,25 @@ back and the exit is bounded (``lifetime.guard_exit``).
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
 import traceback
 from contextlib import contextmanager
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from ..core.iteration import ProtocolError
 from ..core.params import ParameterError
+from ..core.run_file import qualified
 from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
 from .graph_io import Rejected
+from ..topics import shard_node_name
 from .input_checks import Rejections
+from .senders import PinConflict, SenderPin, gid_of
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -124,11 +128,22 @@ class GraphNode(Node):
         self.timeout_s = 60.0
         self.rejections = Rejections()
         self.seconds: dict[str, float] = {"wait": 0.0}    # wall time per activity (see timings())
+        self.sender: Hashable = None                     # role of the publisher being handled
+        self._pins: list[tuple[SenderPin, Callable[[list], None]]] = []
+        self._conflict = ""                              # a PinConflict: the node stops at its next spin
 
     # -- waiting -------------------------------------------------------
     def spin_once(self, timeout: float = _POLL_S) -> None:
         """Run the callbacks ready now (or wait up to ``timeout`` s for one)."""
         self.executor_.spin_once(timeout_sec=timeout)
+        for pin, decide in self._pins:              # messages held until their publisher is named
+            if pin.waiting and not self._conflict:
+                try:
+                    decide(pin.release())
+                except PinConflict as exc:
+                    self._conflict = str(exc)
+        if self._conflict:
+            raise GraphError(self._conflict)
         if self.stop:
             raise Interrupted
 
@@ -197,7 +212,7 @@ class GraphNode(Node):
 
     # -- input from outside ------------------------------------------------
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None], qos: Any, *,
-                  raw: bool = False) -> Any:
+                  raw: bool = False, senders: Mapping[str, Hashable] | None = None) -> Any:
         """A subscription whose callback can never crash the node.
 
         The subscription is raw: the callback's argument is deserialized here
@@ -206,6 +221,13 @@ class GraphNode(Node):
         ``ProtocolError``, or another exception on absurd contents), are counted
         in :attr:`rejections` under ``topic`` and logged, never raised. The
         reader keeps at least :data:`READER_DEPTH` messages.
+
+        ``senders`` (node name -> role): only the publishers of these graph
+        nodes are accepted (:class:`~.senders.SenderPin`; unless
+        ``graph.pin_publishers`` is false); during the callback
+        :attr:`sender` is the role of the message's publisher (e.g. its shard
+        id, which a message's ``shard_id`` must match: :meth:`check_sender`).
+        None: any publisher (a controller's topic).
         """
         from rclpy.qos import QoSProfile
         from rclpy.serialization import deserialize_message
@@ -215,19 +237,95 @@ class GraphNode(Node):
         qos = QoSProfile(history=qos.history, depth=max(qos.depth, READER_DEPTH),
                          reliability=qos.reliability, durability=qos.durability)
 
-        def guarded(data: bytes) -> None:
+        def handle(data: bytes, role: Hashable) -> None:
             try:
                 msg = data if raw else deserialize_message(data, msg_type)
             except Exception as exc:                  # foreign bytes: rclpy raises RMWError etc.
                 self.drop(f"message on {topic}", f"unreadable ({type(exc).__name__}: {exc})", topic)
                 return
+            self.sender = role
             try:
                 callback(msg)
             except (Rejected, ProtocolError) as exc:
                 self.drop(f"message on {topic}", str(exc), topic)
             except Exception as exc:                  # contents no check foresaw: refuse, say what
                 self.drop(f"message on {topic}", f"invalid ({type(exc).__name__}: {exc})", topic)
-        return self.create_subscription(msg_type, topic, guarded, qos, raw=True)
+            finally:
+                self.sender = None
+
+        if senders is None or not self.pins_publishers:
+            return self.create_subscription(msg_type, topic, lambda data: handle(data, None), qos, raw=True)
+        pin = SenderPin(topic, senders, self.get_publishers_info_by_topic)
+
+        def decide(decisions: list) -> None:
+            for data, role, reason in decisions:
+                if reason is None:
+                    handle(data, role)
+                else:
+                    self.drop(f"message on {topic}", f"foreign publisher: {reason}", topic)
+
+        def offer(data: bytes, info: Any) -> None:
+            try:
+                decide(pin.offer(gid_of(info), data))
+            except PinConflict as exc:                # raised from the spin loop (GraphError)
+                self._conflict = self._conflict or str(exc)
+
+        self._pins.append((pin, decide))
+        return self.create_subscription(msg_type, topic, offer, qos, raw=True)
+
+    # -- parameters at run time (ros2 param set) ---------------------------
+    def live_parameters(self) -> dict[str, Callable[[Any], None]]:
+        """``{name: apply(value)}`` of the parameters this node can change while it runs (none here)."""
+        return {}
+
+    def guard_parameters(self) -> None:
+        """From now on a ``ros2 param set`` applies a live parameter (checked against its declaration)
+        or is refused with the reason; everything else is fixed for the run (the log records the
+        values the run started with). Called once the node has declared its parameters."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        from ..core.run_file import declarations
+
+        live = self.live_parameters()
+
+        def on_set(parameters: list) -> Any:
+            for parameter in parameters:
+                if parameter.name not in live:
+                    return SetParametersResult(successful=False, reason=(
+                        f"'{parameter.name}' is fixed for the run (the log records the values it started "
+                        f"with); restart the node with -p {parameter.name}:=<value>"
+                        + (f"; live here: {', '.join(sorted(live))}" if live else "")))
+                section, _, key = parameter.name.partition(".")
+                declared = {p.name: p for p in declarations(section)}[key]
+                try:
+                    declared.validate(parameter.value)
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=qualified(exc, section))
+            for parameter in parameters:
+                live[parameter.name](parameter.value)
+                self.get_logger().info(f"parameter {parameter.name} set to {parameter.value!r} (live)")
+            return SetParametersResult(successful=True)
+
+        self.add_on_set_parameters_callback(on_set)
+
+    @property
+    def pins_publishers(self) -> bool:
+        """``graph.pin_publishers`` (declared by every node that reads the graph section; else True)."""
+        name = "graph.pin_publishers"
+        return bool(self.get_parameter(name).value) if self.has_parameter(name) else True
+
+    def require_name(self, expected: str, flag: str = "") -> None:
+        """``ParameterError`` unless this node is named ``expected``: the graph's peers accept its
+        messages from a node of that name only (:mod:`.senders`); free with ``graph.pin_publishers`` false."""
+        if self.pins_publishers and self.get_name() != expected:
+            raise ParameterError(f"node name {self.get_name()!r} is invalid: this node must be named "
+                                 f"{expected!r} (-r __node:={expected}{flag}); the graph accepts its "
+                                 "messages from a node of that name only")
+
+    def check_sender(self, shard_id: int) -> None:
+        """:class:`Rejected` unless the message being handled comes from shard ``shard_id``'s node."""
+        if isinstance(self.sender, int) and self.sender != shard_id:
+            raise Rejected(f"shard_id {shard_id} sent by {shard_node_name(self.sender)}")
 
     @property
     def dropped(self) -> int:
@@ -241,7 +339,13 @@ class GraphNode(Node):
             self.get_logger().warning(f"dropped {what}: {reason} ({self.dropped} dropped so far)")
 
     def closing_counts(self) -> str:
-        """``N message(s) dropped (rejected: topic: reason n, ...)`` for the node's closing line."""
+        """``N message(s) dropped (rejected: topic: reason n, ...)`` for the node's closing line
+        (messages still held for a publisher the ROS graph never named are refused first)."""
+        for pin, decide in self._pins:
+            try:
+                decide(pin.expire())
+            except PinConflict:
+                pass
         return f"{self.dropped} message(s) dropped (rejected: {self.rejections.text()})"
 
     def close(self) -> None:
@@ -250,7 +354,8 @@ class GraphNode(Node):
 
 def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
               args: Sequence[str] | None = None) -> int:
-    """A node executable's ``main``: ``--help`` (usage, no ROS started), else :func:`run_node`.
+    """A node executable's ``main``: ``--help`` (usage, no ROS started), else :func:`run_node`, then
+    the process ends with its status (``os._exit``: no interpreter teardown after rclpy's).
 
     Only ``--help`` is a command-line option; everything else is a ROS argument
     (``--ros-args --params-file FILE -p name:=value -r __node:=name``).
@@ -267,7 +372,15 @@ def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
     parser.parse_args(remove_ros_args(argv)[1:])
     status = run_node(program, factory, argv)
     guard_exit()
-    return status
+    # Every file is closed and rclpy is shut down: leave without the interpreter's teardown, whose
+    # C++ destructors (rclpy, Fast DDS) once crashed a node that had exited cleanly (status -11
+    # after a start-up error had been printed), turning exit 2 into a segfault.
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    os._exit(status)
 
 
 class _Tolerant:
@@ -325,6 +438,7 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     status = EXIT_OK
     try:
         node = factory(stop)
+        node.guard_parameters()
         node.run()
     except ParameterError as exc:
         print(f"{program}: invalid parameter: {exc}", file=sys.stderr, flush=True)

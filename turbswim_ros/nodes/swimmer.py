@@ -71,6 +71,7 @@ class Swimmer(GraphNode):
         if self.shard_id >= self.num_shards:
             raise ParameterError(f"parameter 'shard_id' = {self.shard_id} is invalid: allowed an integer "
                                  f"in [0, {self.num_shards - 1}] (num_shards = {self.num_shards})")
+        self.require_name(topics.shard_node_name(self.shard_id), f" -p shard_id:={self.shard_id}")
         graph = self.sections["graph"]
         self.timeout_s = graph["timeout_s"]
         self.control_timeout_s = graph["control_timeout_s"]
@@ -93,10 +94,12 @@ class Swimmer(GraphNode):
         self.states_publisher = self.create_publisher(SwimmerStates, topics.SWIMMER_STATES, lockstep)
         self.status_publisher = self.create_publisher(ShardStatus, topics.SHARD_STATUS, lockstep)
         self.parameters_publisher = self.create_publisher(String, topics.PARAMETERS, latched_qos())
+        flow_solver, learner = {topics.FLOW_SOLVER_NODE: "flow"}, {topics.LEARNER_NODE: "learner"}
         self.samples_subscription = self.subscribe(FlowSamples, topics.flow_samples(k), self.on_samples,
-                                                   lockstep)
-        self.q_subscription = self.subscribe(QMatrix, topics.Q_MATRIX, self.on_q, q_qos())
-        self.subscribe(FlowDiagnostics, topics.FLOW_REFERENCE, self.on_reference, latched_qos())
+                                                   lockstep, senders=flow_solver)
+        self.q_subscription = self.subscribe(QMatrix, topics.Q_MATRIX, self.on_q, q_qos(), senders=learner)
+        self.subscribe(FlowDiagnostics, topics.FLOW_REFERENCE, self.on_reference, latched_qos(),
+                       senders=flow_solver)
         self.external = self.controller == "external"
         if self.external:
             self.observation_publisher = self.create_publisher(ControlObservation,

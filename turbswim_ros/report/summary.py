@@ -134,7 +134,9 @@ def _population_estimators(run: RunData, code: int, t_start: float, confidence: 
     horizon = min(0.5 * (end - t_start), survival.kaplan_meier(trips).last_time) if len(trips) else 0.0
     if horizon > 0:
         out["restricted_mean"] = survival.restricted_mean(trips, horizon, confidence)
-    out["rate_based"] = survival.rate_based_mean(arrived, ids, run.num_swimmers, t_start, end, delay, confidence)
+    if end > t_start:                          # a run stopped at its start has no window
+        out["rate_based"] = survival.rate_based_mean(arrived, ids, run.num_swimmers, t_start, end, delay,
+                                                     confidence)
     return {"estimates": out, "censoring": censoring, "horizon": horizon, "_trips": trips, "_delay": delay,
             "_arrivals": (arrival[late], T[late]), "_fit_start": fit["fit_start"] if "kaplan_meier" in out else None}
 

@@ -1,0 +1,86 @@
+"""``ros2 param set`` on a running graph: a live parameter is applied, any other is refused with a reason.
+
+Found: a set was silently accepted and ignored (no parameter callback), so a
+user who lowered ``learning.epsilon`` mid-run believed the run had changed.
+Law: every node refuses a change of a parameter that shapes the run (the log
+records the values it started with) and says how to change it; the learner
+applies ``graph.progress_interval`` (display only) after checking it against
+its declaration. The requests here are what ``ros2 param set`` sends: a
+``rcl_interfaces/srv/SetParameters`` call to ``/<node>/set_parameters``.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+
+from test_graph import launch_command, write_config
+from test_graph import wait_for_lockstep
+
+
+def set_parameter(node, executor, target: str, name: str, value):
+    """One SetParameters call, as ``ros2 param set /target name value`` makes it; the result."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = node.create_client(SetParameters, f"/{target}/set_parameters")
+    deadline = time.monotonic() + 60
+    while not client.service_is_ready():
+        assert time.monotonic() < deadline, f"/{target}/set_parameters never appeared"
+        executor.spin_once(timeout_sec=0.1)
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    deadline = time.monotonic() + 30
+    while not future.done():
+        assert time.monotonic() < deadline, f"no answer from /{target}/set_parameters"
+        executor.spin_once(timeout_sec=0.1)
+    node.destroy_client(client)
+    return future.result().results[0]
+
+
+def test_ros2_param_set_applies_a_live_parameter_and_refuses_the_others(ros_built, rclpy_context, spawn_built,
+                                                                        tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20})
+    process = spawn_built(launch_command(config, tmp_path / "runs", "params", "--shards", "1"))
+    node = rclpy.create_node("param_setter", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    try:
+        wait_for_lockstep(process)
+        refused = set_parameter(node, executor, "learner", "learning.epsilon", 0.5)
+        assert not refused.successful and "fixed for the run" in refused.reason \
+            and "-p learning.epsilon:=" in refused.reason and "graph.progress_interval" in refused.reason, \
+            refused.reason
+        refused = set_parameter(node, executor, "flow_solver", "flow.nu", 0.01)
+        assert not refused.successful and "fixed for the run" in refused.reason, refused.reason
+        refused = set_parameter(node, executor, "learner", "graph.progress_interval", -3)
+        assert not refused.successful and "graph.progress_interval" in refused.reason \
+            and "allowed" in refused.reason, refused.reason
+        applied = set_parameter(node, executor, "learner", "graph.progress_interval", 7)
+        assert applied.successful, applied.reason
+        lines = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not any("(live)" in line for line in lines):
+            lines.append(process.stdout.readline())
+        assert any("parameter graph.progress_interval set to 7 (live)" in line for line in lines), "".join(lines)
+        steps = []
+        while time.monotonic() < deadline and len(steps) < 3:
+            line = process.stdout.readline()
+            if "[learner] t =" in line:
+                steps.append(int(line.split("step")[1].split()[0]))
+        assert len(steps) == 3 and all(step % 7 == 0 for step in steps), (
+            f"progress lines after the live change at steps {steps}: every 7 expected")
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    process.send_signal(signal.SIGINT)
+    try:
+        process.communicate(timeout=60)
+    except Exception:
+        process.kill()
+        pytest.fail("launch_graph did not stop after SIGINT", pytrace=False)
+    assert process.returncode == 130
