@@ -136,3 +136,20 @@ def test_auto_flow_state_spins_up_once_and_is_reused(tmp_path):
     assert first.reference_statistics["averaging_time"] > 0
     assert cached_flow_path({**section, "nu": 0.02}, run_params) != path, (
         "different flow parameters must not share a cached flow")
+
+
+def test_the_engine_times_each_part_of_an_iteration():
+    """The stopwatch behind bench/paper_point.py: every part of step() charged, nothing twice."""
+    import time
+
+    engine = Engine(config(shards=2))
+    engine.step()
+    engine.stopwatch.reset()
+    start = time.perf_counter()
+    for _ in range(20):
+        engine.step()
+    wall = time.perf_counter() - start
+    parts = engine.stopwatch.seconds
+    assert {"flow step", "sampling", "sense", "learner", "advance", "statistics"} <= set(parts), parts
+    assert all(seconds > 0 for seconds in parts.values()), parts
+    assert sum(parts.values()) <= wall, "the parts must not overlap (each lap starts where the last ended)"

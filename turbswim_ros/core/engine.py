@@ -39,6 +39,7 @@ from .run_file import RUN_PARAMETERS, node_parameters, resolve_sections, validat
 from .shard import Arrivals, Observation, SwimmerShard, needs_velocity_gradient
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
+from .stopwatch import Stopwatch
 from .progress import RunProgress
 
 #: An in-process external controller: the masters' :class:`~.shard.Observation` of one shard at one
@@ -199,6 +200,7 @@ class Engine:
         self.start_time = self.flow.time
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
                                   gradient=needs_velocity_gradient(self.sections["swimmers"]))
+        self.stopwatch = Stopwatch()              # seconds per part of step() (bench/paper_point.py)
         self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False,
                                         reward_limit=reward_bound(self.flow.dim, self.flow.length))
 
@@ -222,34 +224,45 @@ class Engine:
                            self.run_params.duration, self.arrivals)
 
     def step(self) -> StepRecord:
-        """One iteration, in the order of :mod:`.iteration`."""
+        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`)."""
+        watch = self.stopwatch
+        watch.start()
         start = self.flow_side.begin()
         if start.step % self.run_params.diagnostics_interval == 0:
             self.flow_diagnostics.append({"step": start.step, **self.flow.diagnostics()})
+            watch.lap("diagnostics")
         samples = self.flow_side.sample(np.concatenate([s.sample_positions() for s in self.shards]))
         q_before = self.learner.q.copy()          # the Q of iterations < n
+        watch.lap("sampling")
         offset, reports, batches, joiner = 0, [], [], self.learner_side.arrivals
         for k, s in enumerate(self.shards):
             rows = 3 * s.num_local
             sensed = s.sense(samples[offset:offset + rows], start.step, start.time, start.dt, q_before)
             offset += rows
+            watch.lap("sense")
             if self.controller is not None:
                 actions, directions = self.controller(sensed.observation)
                 s.apply_control(np.arange(s.num_local), actions, directions)
+                watch.lap("controller")
             report = ShardReport.of(k, start, sensed)
             self.learner_side.add(report)
             reports.append(report)
             batches.append(sensed.arrivals)
             if len(sensed.arrivals):
                 joiner.add(start.step, k, sensed.arrivals)
+            watch.lap("learner")
         result = self.learner_side.process()
+        watch.lap("learner")
         ((_, arrivals, _),) = joiner.completed()
         if len(arrivals):
             self.arrivals.append(arrivals.swimmer_id, arrivals.population, arrivals.release_time,
                                  arrivals.arrival_time)
+        watch.lap("statistics")
         for s in self.shards:
             s.advance(start.dt)
+        watch.lap("advance")
         self.flow_side.advance()
+        watch.lap("flow step")
         return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
                           result.final, tuple(reports), tuple(batches))
 

@@ -114,7 +114,7 @@ class FlowSolver(GraphNode):
 
     def _publish_reference(self) -> None:
         record = reference_record(self.flow, self.flow.reference_statistics, self.tau_omega)
-        self.reference_publisher.publish(fill(self._msg["diagnostics"](), record))
+        self.send(self.reference_publisher, record)
         self.get_logger().info(
             f"flow {self.dim}D n={self.flow.n}: u_rms={self.u_rms:.6g} omega_rms={self.omega_rms:.6g} "
             f"tau_omega={self.tau_omega:.6g}; run to t={self.end_time:.6g}"
@@ -171,24 +171,22 @@ class FlowSolver(GraphNode):
                 with self.timed("publish"):
                     record = flow_samples_record(n, start.time, start.dt, shard, samples, self.u_rms,
                                                  self.omega_rms, start.final, self.dim)
-                    self.sample_publishers[shard].publish(fill(self._msg["samples"](), record))
+                    self.send(self.sample_publishers[shard], record)
             with self.timed("diagnostics"):
-                self.clock_publisher.publish(fill(Clock(), clock_record(start.time)))
+                self.send(self.clock_publisher, clock_record(start.time))
                 if policy.diagnostics(n):
                     k, E = flow.spectrum()
                     diag = {**flow.diagnostics(), "time": start.time, "dt": start.dt}
-                    self.diagnostics_publisher.publish(
-                        fill(self._msg["diagnostics"](), flow_diagnostics_record(diag, k, E, n)))
+                    self.send(self.diagnostics_publisher, flow_diagnostics_record(diag, k, E, n))
                 if policy.snapshot(n):
-                    self.snapshot_publisher.publish(
-                        fill(self._msg["snapshot"](), vorticity_snapshot_record(flow, n, self.decimation)))
+                    self.send(self.snapshot_publisher, vorticity_snapshot_record(flow, n, self.decimation))
             self.requests.clear()
             self.step = n + 1
             with self.timed("dns"):
                 side.advance()               # overlaps with the shards' sensing and integration
             if start.final:
                 break
-        self.clock_publisher.publish(fill(Clock(), clock_record(flow.time)))     # the end, t_N
+        self.send(self.clock_publisher, clock_record(flow.time))     # the end, t_N
         self.spin_for(0.3)           # take (and count) what still waits in the readers: no shard asks now
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
                                f"{self.closing_counts()}; {self.timings()}")

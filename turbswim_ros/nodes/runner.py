@@ -49,6 +49,7 @@ from rclpy.node import Node
 from ..core.iteration import ProtocolError
 from ..core.params import ParameterError
 from ..core.run_file import qualified
+from ..io.cdr import MessageEncoder
 from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
 from .graph_io import Rejected
 from ..topics import shard_node_name
@@ -131,6 +132,7 @@ class GraphNode(Node):
         self.sender: Hashable = None                     # role of the publisher being handled
         self._pins: list[tuple[SenderPin, Callable[[list], None]]] = []
         self._conflict = ""                              # a PinConflict: the node stops at its next spin
+        self._encoder = MessageEncoder()                 # canonical CDR bytes of what it sends (send())
 
     # -- waiting -------------------------------------------------------
     def spin_once(self, timeout: float = _POLL_S) -> None:
@@ -272,6 +274,18 @@ class GraphNode(Node):
 
         self._pins.append((pin, decide))
         return self.create_subscription(msg_type, topic, offer, qos, raw=True)
+
+    # -- output ------------------------------------------------------------
+    def send(self, publisher: Any, record: Mapping[str, Any]) -> None:
+        """Publish a :mod:`turbswim_ros.io.records` dict as the project's canonical CDR bytes.
+
+        rclpy's serializer leaves alignment padding as the reused buffer had
+        it; these bytes (``io.cdr.MessageEncoder``) have zero padding and nothing
+        trailing, so no process memory reaches the wire or the learner's log,
+        and the graph's payloads equal the engine's byte for byte.
+        """
+        cls = publisher.msg_type
+        publisher.publish(self._encoder.encode(f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}", record))
 
     # -- parameters at run time (ros2 param set) ---------------------------
     def live_parameters(self) -> dict[str, Callable[[Any], None]]:

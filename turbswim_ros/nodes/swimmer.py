@@ -225,10 +225,9 @@ class Swimmer(GraphNode):
                 self.reset_timings()             # the closing line covers iterations 1 ... end
             with self.timed("publish"):
                 if self.policy.swimmer_states(n):
-                    self.states_publisher.publish(fill(self._msg["states"](),
-                                                       swimmer_states_record(shard, n, self.time)))
-                self.request_publisher.publish(fill(self._msg["request"](), sample_request_record(
-                    n, self.time, self.shard_id, shard.sample_positions())))
+                    self.send(self.states_publisher, swimmer_states_record(shard, n, self.time))
+                self.send(self.request_publisher, sample_request_record(
+                    n, self.time, self.shard_id, shard.sample_positions()))
             version = self.q_base + n
             self.spin_until(lambda: self.samples is not None and version in self.q_versions,
                             lambda: " and ".join(
@@ -246,12 +245,11 @@ class Swimmer(GraphNode):
                 result = shard.sense(samples, n, time, dt, q)
             arrivals, report = result.arrivals, ShardReport.of(self.shard_id, start, result)
             with self.timed("publish"):
-                self.changes_publisher.publish(fill(self._msg["changes"](), state_changes_record(
+                self.send(self.changes_publisher, state_changes_record(
                     report.changes, time, shard_id=self.shard_id, num_arrivals=report.num_arrivals,
-                    final=final)))
+                    final=final))
                 if len(arrivals):
-                    self.arrivals_publisher.publish(fill(self._msg["arrivals"](),
-                                                         arrivals_record(arrivals, n, time, self.shard_id)))
+                    self.send(self.arrivals_publisher, arrivals_record(arrivals, n, time, self.shard_id))
             self.reported_changes += len(result.state_changes)
             self.reported_arrivals += len(arrivals)
             if self.external:
@@ -291,9 +289,7 @@ class Swimmer(GraphNode):
         self.controller_nodes = self._controllers() or self.controller_nodes
         shard = self.shard
         self.action, self.awaiting_action = None, True
-        self.observation_publisher.publish(fill(self._msg["observation"](),
-                                                control_observation_record(result.observation,
-                                                                           self.shard_id)))
+        self.send(self.observation_publisher, control_observation_record(result.observation, self.shard_id))
         deadline = wallclock.monotonic() + self.control_timeout_s
         while self.action is None and wallclock.monotonic() < deadline:
             self.spin_once(min(0.05, max(deadline - wallclock.monotonic(), 0.0)))
@@ -335,10 +331,10 @@ class Swimmer(GraphNode):
         self.controller_lost = True
 
     def _publish_status(self, n: int, time: float) -> None:
-        self.status_publisher.publish(fill(self._msg["status"](), shard_status_record(
+        self.send(self.status_publisher, shard_status_record(
             n, time, self.shard_id, self.num_shards, 3 * self.shard.num_local, self.reported_changes,
             self.reported_arrivals, self.dropped, self.rejections.rows(), self.control_fallbacks,
-            self.controller_nodes)))
+            self.controller_nodes))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,0 +1,121 @@
+"""Benchmark: where one iteration of the paper's preset goes, measured in the same run as its flow step.
+
+Runs one point of ``config/sweep_paper.yaml`` (256², 10,000 smart + 10,000
+naive swimmers, the paper's learning table; Ṽ_s = 1, B̃ = 0.5, seed 1 unless
+told) in the in-process engine, logging exactly as a sweep point logs it
+(``sweep/point.py``: the engine's logging policy, the sweep's swimmer-state
+interval) into a temporary MCAP file, for ``--steps`` iterations after
+``--warmup``. Each part of :meth:`Engine.step` is timed by the engine's own
+:class:`~turbswim_ros.core.stopwatch.Stopwatch`; the recorder (MCAP) is timed
+around its call; "everything else" is the wall time of the iteration minus
+all of those. Every figure is the median over ``--repeats`` blocks of the
+per-block mean. Ends with ``ratio: <flow step / whole iteration>`` (target
+≥ 0.6, #14) and the projected wall time of the point (its iterations at
+this rate).
+
+    python bench/paper_point.py [--steps 200] [--repeats 3] [--warmup 20] [--speed 1.0] [--reorientation 0.5]
+        [--no-spinup]
+
+``--no-spinup`` starts from the flow section's initial condition instead of
+the cached spun-up flow (the first run spins it up once: ≈ 1 min): the cost
+of an iteration hardly depends on the flow's statistics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from turbswim_ros.core.engine import Engine  # noqa: E402
+from turbswim_ros.io.engine_log import EngineRecorder  # noqa: E402
+from turbswim_ros.io.log_policy import LoggingPolicy  # noqa: E402
+from turbswim_ros.sweep.grid import Point, read_sweep_file  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PARTS = ("flow step", "sampling", "sense", "learner", "advance", "statistics", "diagnostics", "controller",
+         "recorder (MCAP)", "everything else")
+
+
+def cpu_model() -> str:
+    """``lscpu``'s model name (every figure is quoted with it)."""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
+    except Exception:
+        return platform.processor() or "unknown"
+
+
+def block(engine: Engine, recorder: EngineRecorder, steps: int) -> dict[str, float]:
+    """Seconds per iteration of each part, mean over ``steps`` iterations."""
+    engine.stopwatch.reset()
+    recording = 0.0
+    start = time.perf_counter()
+    for _ in range(steps):
+        record = engine.step()
+        mark = time.perf_counter()
+        recorder.record(record)
+        recording += time.perf_counter() - mark
+    wall = time.perf_counter() - start
+    parts = {name: seconds / steps for name, seconds in engine.stopwatch.seconds.items()}
+    parts["recorder (MCAP)"] = recording / steps
+    parts["everything else"] = wall / steps - sum(parts.values())
+    parts["iteration"] = wall / steps
+    return parts
+
+
+def main(argv: list[str] | None = None) -> float:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=200, help="iterations per block")
+    parser.add_argument("--repeats", type=int, default=3, help="blocks (medians over them)")
+    parser.add_argument("--warmup", type=int, default=20, help="iterations before timing (JIT, FFT plans)")
+    parser.add_argument("--speed", type=float, default=1.0, help="Ṽ_s of the point")
+    parser.add_argument("--reorientation", type=float, default=0.5, help="B̃ of the point")
+    parser.add_argument("--no-spinup", action="store_true", help="start from the initial condition")
+    args = parser.parse_args(argv)
+
+    sweep = read_sweep_file(ROOT / "config" / "sweep_paper.yaml")
+    point = Point(next(iter(sweep.variants)), args.speed, args.reorientation, 1)
+    config = sweep.point_config(point)
+    config.setdefault("run", {})["cache_dir"] = str(ROOT / "cache")
+    if args.no_spinup:
+        config["run"]["flow_state"] = ""
+    engine = Engine(config, messages=lambda text: print(text, flush=True))
+    policy = replace(LoggingPolicy.for_engine(engine),
+                     swimmer_states_interval=sweep.settings["swimmer_state_interval"])
+    swimmers = engine.sections["swimmers"]["num_swimmers"]
+    print(f"paper point Ṽ_s = {args.speed:g}, B̃ = {args.reorientation:g}: {engine.flow.n}², "
+          f"{swimmers} smart + {swimmers} naive, {sweep.duration_tau:g} τ_Ω; CPU {cpu_model()}", flush=True)
+    with tempfile.TemporaryDirectory() as folder, \
+            EngineRecorder(Path(folder) / "run.mcap", engine, policy=policy) as recorder:
+        block(engine, recorder, args.warmup)
+        blocks = [block(engine, recorder, args.steps) for _ in range(args.repeats)]
+        log_bytes = (Path(folder) / "run.mcap").stat().st_size
+        steps_done = engine.step_index
+    median = {name: statistics.median(b.get(name, 0.0) for b in blocks) for name in [*PARTS, "iteration"]}
+    whole = median["iteration"]
+    print(f"{'part':<18} {'ms/iteration':>12} {'share':>7}")
+    for name in PARTS:
+        if median[name] or name in ("flow step", "recorder (MCAP)", "everything else"):
+            print(f"{name:<18} {1e3 * median[name]:12.3f} {median[name] / whole:7.1%}")
+    print(f"{'whole iteration':<18} {1e3 * whole:12.3f} {1.0:7.1%}")
+    dt = (engine.flow.time - engine.start_time) / max(steps_done, 1)
+    iterations = sweep.duration_tau * engine.tau_omega / dt
+    print(f"mean dt = {dt:.4g} (τ_Ω = {engine.tau_omega:.4g}): ≈ {iterations:,.0f} iterations per point, "
+          f"≈ {iterations * whole / 60:.1f} min of wall time at this rate; log {log_bytes / steps_done:.0f} "
+          f"B per iteration (≈ {log_bytes / steps_done * iterations / 1e6:.0f} MB per point)")
+    ratio = median["flow step"] / whole
+    print(f"ratio: {ratio:.3f}")
+    return ratio
+
+
+if __name__ == "__main__":
+    main()
