@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--speed", type=float, default=1.0, help="Ṽ_s of the point")
     parser.add_argument("--reorientation", type=float, default=0.5, help="B̃ of the point")
     parser.add_argument("--no-spinup", action="store_true", help="start from the initial condition")
+    parser.add_argument("--log-level", choices=("full", "study"), help="override the preset's graph.log_level")
     args = parser.parse_args(argv)
 
     sweep = read_sweep_file(ROOT / "config" / "sweep_paper.yaml")
@@ -88,6 +89,8 @@ def main(argv: list[str] | None = None) -> float:
     config.setdefault("run", {})["cache_dir"] = str(ROOT / "cache")
     if args.no_spinup:
         config["run"]["flow_state"] = ""
+    if args.log_level:
+        config.setdefault("graph", {})["log_level"] = args.log_level
     engine = Engine(config, messages=lambda text: print(text, flush=True))
     policy = replace(LoggingPolicy.for_engine(engine),
                      swimmer_states_interval=sweep.settings["swimmer_state_interval"])
@@ -98,7 +101,6 @@ def main(argv: list[str] | None = None) -> float:
             EngineRecorder(Path(folder) / "run.mcap", engine, policy=policy) as recorder:
         block(engine, recorder, args.warmup)
         blocks = [block(engine, recorder, args.steps) for _ in range(args.repeats)]
-        log_bytes = (Path(folder) / "run.mcap").stat().st_size
         steps_done = engine.step_index
     median = {name: statistics.median(b.get(name, 0.0) for b in blocks) for name in [*PARTS, "iteration"]}
     whole = median["iteration"]
@@ -110,8 +112,8 @@ def main(argv: list[str] | None = None) -> float:
     dt = (engine.flow.time - engine.start_time) / max(steps_done, 1)
     iterations = sweep.duration_tau * engine.tau_omega / dt
     print(f"mean dt = {dt:.4g} (τ_Ω = {engine.tau_omega:.4g}): ≈ {iterations:,.0f} iterations per point, "
-          f"≈ {iterations * whole / 60:.1f} min of wall time at this rate; log {log_bytes / steps_done:.0f} "
-          f"B per iteration (≈ {log_bytes / steps_done * iterations / 1e6:.0f} MB per point)")
+          f"≈ {iterations * whole / 60:.1f} min of wall time at this rate (graph.log_level "
+          f"{policy.level})")
     ratio = median["flow step"] / whole
     print(f"ratio: {ratio:.3f}")
     return ratio

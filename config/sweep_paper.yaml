@@ -29,6 +29,8 @@ sweep:
   inset_swim_speed_ratio: 1.0
   inset_reorientation_ratio: 0.5
 base:
+  graph:
+    log_level: study          # arrivals, Q every 100 iterations, diagnostics: what the figures need
   run:
     flow_state: auto
     spinup_time: 40.0

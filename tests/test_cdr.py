@@ -262,7 +262,7 @@ def test_decoder_and_peeks_agree_on_every_message_of_an_engine_log(tmp_path):
     path = tmp_path / "run.mcap"
     policy = LoggingPolicy(diagnostics_interval=2, clock_interval=1, snapshot_interval=3,
                            swimmer_states_interval=2, q_interval=1, status_interval=1,
-                           samples_interval=0, snapshot_decimation=0)
+                           samples_interval=0, snapshot_decimation=0, level="full")
     with EngineRecorder(path, engine, policy=policy) as recorder:
         for i in range(12):
             recorder.record(engine.step(), final=i == 11)

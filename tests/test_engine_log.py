@@ -385,3 +385,40 @@ def test_numpy_cdr_encoder_refuses_values_its_field_cannot_hold():
         encode({**good, "previous_state": np.array([-1, 2])})
     with pytest.raises(ValueError, match="action.*non-integer"):
         encode({**good, "action": [0.5, 1.0]})
+
+
+def test_the_study_level_keeps_what_a_study_needs_at_a_fraction_of_the_size(tmp_path):
+    """graph.log_level study (#14): no per-iteration StateChanges, Q every log_q_interval iterations
+    (and the first and last); the arrivals, the estimates of ⟨T⟩ and the state-change count (from the
+    shards' status) are those of the full log."""
+    from turbswim_ros.report.rundata import load_run
+    from turbswim_ros.report.summary import summarize
+
+    runs = {}
+    for level in ("full", "study"):
+        config = run_config()
+        config["graph"].update(log_level=level, log_q_interval=50, swimmer_states_interval=0,
+                               snapshot_interval=0)
+        engine = Engine(config)
+        path = tmp_path / f"{level}.mcap"
+        with EngineRecorder(path, engine) as recorder:
+            recorder.run(steps=STEPS)
+        runs[level] = (path, load_run(path), engine)
+    (full_path, full, engine), (study_path, study, _) = runs["full"], runs["study"]
+    assert topics.STATE_CHANGES not in study.topic_counts and full.topic_counts[topics.STATE_CHANGES] == STEPS
+    version0 = engine.learner.version - STEPS
+    expected_q = {version0} | {v for v in range(version0 + 1, version0 + STEPS + 1) if v % 50 == 0} \
+        | {version0 + STEPS}
+    assert set(study.q_versions.tolist()) == expected_q, sorted(study.q_versions.tolist())
+    assert np.array_equal(study.q_values[-1], full.q_values[-1]), "the last Q must be logged at either level"
+    for column in ("swimmer_id", "population", "release_time", "arrival_time"):
+        assert np.array_equal(getattr(study.arrivals, column), getattr(full.arrivals, column))
+    assert study.state_changes == full.state_changes > 0 and study.q_updates is None
+    a, b = summarize(full), summarize(study)
+    for population in ("smart", "naive"):
+        assert a["estimators"][population] == b["estimators"][population], population
+        assert a[population]["mean_T"] == b[population]["mean_T"]
+    assert a["counts"]["state_changes"] == b["counts"]["state_changes"]
+    # here diagnostics and /clock weigh more than at the paper's population (bench/paper_point.py: ≈ 20×)
+    assert study_path.stat().st_size < 0.7 * full_path.stat().st_size, (
+        study_path.stat().st_size, full_path.stat().st_size)

@@ -315,6 +315,27 @@ def assert_logs_hold_the_same_messages(graph_log: Path, engine_log: Path) -> Non
             assert g[node] == e[node], f"parameters of {node} differ between the logs"
 
 
+def test_the_study_log_level_is_one_policy_for_graph_and_engine(run_built, ros_built, tmp_path):
+    """graph.log_level study: the graph's log holds the engine's messages (no StateChanges, Q every
+    log_q_interval iterations and the first and last)."""
+    from turbswim_ros.core.engine import Engine
+    from turbswim_ros.io.engine_log import EngineRecorder
+
+    study = {"log_level": "study", "log_q_interval": 25, "log_samples_interval": 0}
+    folder = run_graph(run_built, tmp_path, "study", "--shards", "2", graph=study)
+    config = {key: dict(value) for key, value in BASE.items()}
+    config["graph"] = {**GRAPH, **study}
+    config["num_shards"] = 2
+    engine_log = tmp_path / "engine_study.mcap"
+    with EngineRecorder(engine_log, Engine(config)) as recorder:
+        recorder.run(steps=STEPS)
+    assert_logs_hold_the_same_messages(folder / "graph.mcap", engine_log)
+    logged = _by_topic(folder / "graph.mcap")
+    assert topics.STATE_CHANGES not in logged and len(logged[topics.Q_MATRIX]) < STEPS // 10
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["counts"]["state_changes"] > 0 and summary["counts"]["q_updates"] is None
+
+
 @pytest.mark.parametrize("shards", [1, 4])
 def test_results_do_not_depend_on_the_number_of_shards(run_built, ros_built, tmp_path, reference, shards):
     folder = run_graph(run_built, tmp_path, f"shards{shards}", "--shards", str(shards),

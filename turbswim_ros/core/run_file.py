@@ -107,6 +107,12 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
               "learner then does not subscribe to it at all)", unit="iterations", kind="int", low=0),
     Parameter("log_clock_interval", 10, "log /clock every this many iterations", unit="iterations",
               kind="int", low=1),
+    Parameter("log_level", "full", "what the log holds besides the intervals below: full (every "
+              "iteration's StateChanges and every Q version that carries an update: what replay, "
+              "resume at any time and the engine-graph comparisons need) or study (what a study's "
+              "figures need: arrivals, Q every log_q_interval iterations and the first and last, "
+              "diagnostics, snapshots, shard status with the state-change counts; ≈ 20× smaller "
+              "at the paper's population)", kind="str", choices=("full", "study")),
     Parameter("log_q_interval", 100, "log the Q matrix every this many iterations besides every "
               "version that carries an applied update", unit="iterations", kind="int", low=1),
     Parameter("checkpoint_interval", 1000, "iterations between Q checkpoints of the learner "

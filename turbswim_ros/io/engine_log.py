@@ -170,8 +170,9 @@ class EngineRecorder(contextlib.AbstractContextManager):
         step, time = int(step_record.step), float(step_record.time)
         for report, batch in zip(step_record.reports, step_record.shard_arrivals, strict=True):
             k = report.shard_id
-            self._write(topics.STATE_CHANGES, state_changes_record(
-                report.changes, time, shard_id=k, num_arrivals=report.num_arrivals, final=final))
+            if policy.state_changes():
+                self._write(topics.STATE_CHANGES, state_changes_record(
+                    report.changes, time, shard_id=k, num_arrivals=report.num_arrivals, final=final))
             if report.num_arrivals:
                 self._write(topics.ARRIVALS, arrivals_record(batch, step, time, k))
             counters = self._status[k]

@@ -13,9 +13,12 @@ flow diagnostics, E(k)     ``n % run.diagnostics_interval == 0``       ``t_n``
 vorticity snapshot         ``n % graph.snapshot_interval == 0``        ``t_n``
 swimmer states (per shard) ``n % graph.swimmer_states_interval == 0``  ``t_n``
 state changes (per shard)  every iteration (the step-complete report)  ``t_n``
+                           at level ``full``; never at ``study``
+                           (the counts stay in the shard status)
 arrivals (per shard)       every iteration in which the shard has any  ``t_n``
 Q matrix                   version ``v`` after iteration ``n`` when    ``t_n``
-                           it carries an applied update, when ``n`` is
+                           it carries an applied update (level
+                           ``full`` only), when ``n`` is
                            the last iteration, or when
                            ``v % graph.log_q_interval == 0``; and the
                            initial Q (version ``v_0``)
@@ -58,6 +61,8 @@ class LoggingPolicy:
     status_interval: int
     samples_interval: int
     snapshot_decimation: int
+    level: str
+    """``graph.log_level``: ``full`` or ``study`` (module docstring)."""
 
     @classmethod
     def from_sections(cls, run: Mapping[str, Any], graph: Mapping[str, Any]) -> "LoggingPolicy":
@@ -69,7 +74,8 @@ class LoggingPolicy:
                    q_interval=int(graph["log_q_interval"]),
                    status_interval=int(graph["status_interval"]),
                    samples_interval=int(graph["log_samples_interval"]),
-                   snapshot_decimation=int(graph["snapshot_decimation"]))
+                   snapshot_decimation=int(graph["snapshot_decimation"]),
+                   level=str(graph["log_level"]))
 
     @classmethod
     def for_engine(cls, engine: Any) -> "LoggingPolicy":
@@ -96,7 +102,11 @@ class LoggingPolicy:
 
     def q(self, version: int, updates: int, final: bool) -> bool:
         """Whether Q of ``version`` (after an iteration with ``updates`` applied updates) is logged."""
-        return updates > 0 or final or _every(version, self.q_interval)
+        return (updates > 0 and self.level == "full") or final or _every(version, self.q_interval)
+
+    def state_changes(self) -> bool:
+        """Whether the shards' StateChanges are logged (every iteration) at all."""
+        return self.level == "full"
 
     def decimation(self, grid_points: int) -> int:
         """Grid points kept per snapshot axis: every ``decimation``-th."""

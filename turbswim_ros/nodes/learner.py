@@ -301,7 +301,8 @@ class LearnerNode(GraphNode):
                 raise Rejected(f"time {msg.time} not finite and positive")
             self.side.add(ShardReport(int(msg.shard_id), int(msg.step), float(msg.time), changes,
                                       int(msg.num_arrivals), bool(msg.final)))
-            self.recorder.write(topics.STATE_CHANGES, data)
+            if self.policy.state_changes():
+                self.recorder.write(topics.STATE_CHANGES, data)
             self.clock_matcher.know(int(msg.step), nanoseconds_from_time(float(msg.time)), bool(msg.final))
         self._flush_clock()
 

@@ -105,8 +105,8 @@ class RunData:
     q_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     state_labels: list[str] = field(default_factory=list)
     action_labels: list[str] = field(default_factory=list)
-    q_updates: int = 0
-    state_changes: int = 0
+    q_updates: int | None = 0          # None at graph.log_level study (Q is decimated)
+    state_changes: int | None = 0      # at study: from the shards' last ShardStatus
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     wavenumber: np.ndarray = field(default_factory=lambda: np.zeros(0))
     spectra: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -232,6 +232,7 @@ class _Collector:
         self.labels: tuple[list[str], list[str]] | None = None
         self.q_updates = 0
         self.state_changes = 0
+        self.status_changes: dict[int, int] = {}    # shard -> cumulative state changes (ShardStatus)
         self.diagnostics: dict[str, list[float]] = {k: [] for k in _DIAGNOSTIC_SCALARS}
         self.wavenumber: np.ndarray | None = None
         self.spectra: list[np.ndarray] = []
@@ -282,6 +283,9 @@ class _Collector:
     def _state_changes(self, msg: Any) -> None:
         self.state_changes += len(msg.swimmer_id)
 
+    def _shard_status(self, msg: Any) -> None:
+        self.status_changes[int(msg.shard_id)] = int(msg.state_changes)
+
     def _diagnostics(self, msg: Any) -> None:
         k = _array(msg.wavenumber, np.float64)
         E = _array(msg.energy_spectrum, np.float64)
@@ -316,6 +320,7 @@ _HANDLERS = {
     topics.FLOW_DIAGNOSTICS: _Collector._diagnostics,
     topics.VORTICITY_SNAPSHOT: _Collector._vorticity,
     topics.SWIMMER_STATES: _Collector._swimmers,
+    topics.SHARD_STATUS: _Collector._shard_status,
 }
 REPORT_TOPICS: tuple[str, ...] = tuple(_HANDLERS)
 _ALWAYS_READ = (topics.PARAMETERS, topics.CLOCK)   # what the run's parameters and times rest on
@@ -340,6 +345,16 @@ def _describe(report: RecoveryReport, decode_error: str) -> str:
     if decode_error:
         text += f"; reading stopped at an undecodable message: {decode_error}"
     return text
+
+
+def log_level(parameters: dict[str, dict[str, Any]]) -> str:
+    """``graph.log_level`` of the run (an engine log names it under node ``graph``, a graph log under
+    each node as ``graph.log_level``); ``full`` for logs written before it existed."""
+    for node, values in parameters.items():
+        level = values.get("log_level") if node == "graph" else values.get("graph.log_level")
+        if isinstance(level, str):
+            return level
+    return "full"
 
 
 def load_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) -> RunData:
@@ -403,6 +418,9 @@ def _assemble(path: str, c: _Collector, report: RecoveryReport, decode_error: st
         run.q_values = np.stack(c.q["values"])
         run.state_labels, run.action_labels = c.labels
     run.q_updates, run.state_changes = c.q_updates, c.state_changes
+    if log_level(c.parameters) == "study":     # no StateChanges logged; Q only every log_q_interval
+        run.state_changes = sum(c.status_changes.values()) if c.status_changes else None
+        run.q_updates = None
     if c.diagnostics["time"]:
         run.diagnostics = {k: np.asarray(v, dtype=np.float64) for k, v in c.diagnostics.items()}
         run.wavenumber = c.wavenumber
