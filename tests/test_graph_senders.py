@@ -147,3 +147,34 @@ def test_a_swimmer_must_carry_its_shards_name(ros_built, run_built, tmp_path):
                        timeout=60)
     assert result.returncode == 2, result.stderr
     assert "must be named 'swimmer_1'" in result.stderr and "__node:=swimmer_1" in result.stderr, result.stderr
+
+
+def test_nodes_started_by_hand_wait_while_the_flow_solver_spins_up(ros_built, spawn_built, tmp_path):
+    """Found: `ros2 launch` in a fresh folder failed, the swimmers' wait (graph.timeout_s) expiring while
+    the flow solver still spun up its flow. Law: while a node named flow_solver is up, the swimmers and
+    the learner wait for the run's first messages (a progress line every graph.timeout_s) up to
+    graph.startup_timeout_s. Here the spin-up takes several timeouts."""
+    import yaml
+
+    config = write_config(tmp_path, sections={"run": {"flow_state": "auto", "spinup_time": 150.0,
+                                                      "spinup_average": 5.0, "cache_dir": str(tmp_path / "cache")},
+                                              "flow": {"n": 64}},
+                          graph={"max_steps": 20, "timeout_s": 2.5, "swimmer_states_interval": 0})
+    document = yaml.safe_load(config.read_text())
+    document["/**"]["ros__parameters"]["num_shards"] = 1
+    config.write_text(yaml.safe_dump(document))
+    lib = ros_built / "lib" / "turbswim_ros"
+    ros = ["--ros-args", "--params-file", str(config)]
+    processes = {"flow_solver": spawn_built([str(lib / "flow_solver"), *ros]),
+                 "swimmer_0": spawn_built([str(lib / "swimmer"), *ros, "-r", "__node:=swimmer_0",
+                                           "-p", "shard_id:=0"]),
+                 "learner": spawn_built([str(lib / "learner"), *ros, "-p", f"output_dir:={tmp_path / 'run'}"])}
+    outputs = {}
+    for name, process in processes.items():
+        out, err = process.communicate(timeout=300)
+        outputs[name] = out + err
+        assert process.returncode == 0, f"{name} exited {process.returncode}:\n{outputs[name][-3000:]}"
+    for name in ("swimmer_0", "learner"):
+        assert "still waiting for" in outputs[name] and "the flow solver is up" in outputs[name], (
+            f"{name} must say why it waits past graph.timeout_s:\n{outputs[name][-2000:]}")
+    assert (tmp_path / "run" / "graph.mcap").is_file()

@@ -75,6 +75,10 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("timeout_s", 60.0, "longest wait for a message the lockstep needs (or for a peer to "
               "appear) before a node exits with an error instead of hanging", unit="s", low=0.0,
               low_open=True),
+    Parameter("startup_timeout_s", 3600.0, "longest wait of the swimmers and the learner for the run's "
+              "first messages while the flow solver is up but still building its flow (with "
+              "run.flow_state auto, a first run spins it up: about a minute at 256² on one core); a "
+              "progress line every graph.timeout_s", unit="s", low=0.0, low_open=True),
     Parameter("clock_observers", 0, "subscribers of /clock besides the learner that the flow "
               "solver waits for before iteration 0, e.g. 1 for a monitor or `ros2 bag record` "
               "started beside the graph, so that it misses nothing (0: do not wait)", kind="int",

@@ -91,6 +91,7 @@ class LearnerNode(GraphNode):
         resume_time = declare_node_parameter(self, RESUME_TIME)
         run, graph = self.sections["run"], self.sections["graph"]
         self.timeout_s, self.graph = graph["timeout_s"], graph
+        self.startup_timeout_s = graph["startup_timeout_s"]
         self.state_space = space = make_state_space(self.sections["flow"]["dimension"], **self.sections["states"])
         self.bounds = shard_bounds(self.sections["swimmers"]["num_swimmers"], self.num_shards)
 
@@ -361,8 +362,9 @@ class LearnerNode(GraphNode):
             n = self.side.step
             if n == 1:
                 self.reset_timings()             # the closing line covers iterations 1 ... end
-            self.spin_until(lambda: self.side.ready, lambda: f"StateChanges(step {n}) from every shard "
-                            f"(missing {self.side.missing()})")
+            wait = self.wait_for_start if n == 0 else self.spin_until   # the first waits for the flow
+            wait(lambda: self.side.ready, lambda: f"StateChanges(step {n}) from every shard "
+                 f"(missing {self.side.missing()})")
             if n == 0:                           # the initial Q, logged at t_0 (known from now on)
                 self.recorder.write(topics.Q_MATRIX, self._q_bytes(0, None, self.side.reports[0].time))
             with self.timed("learn"):

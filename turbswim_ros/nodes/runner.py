@@ -52,7 +52,7 @@ from ..core.run_file import qualified
 from ..io.cdr import MessageEncoder
 from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
 from .graph_io import Rejected
-from ..topics import shard_node_name
+from ..topics import FLOW_SOLVER_NODE, shard_node_name
 from .input_checks import Rejections
 from .senders import PinConflict, SenderPin, gid_of
 
@@ -127,6 +127,7 @@ class GraphNode(Node):
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
         self.timeout_s = 60.0
+        self.startup_timeout_s = 3600.0
         self.rejections = Rejections()
         self.seconds: dict[str, float] = {"wait": 0.0}    # wall time per activity (see timings())
         self.sender: Hashable = None                     # role of the publisher being handled
@@ -167,6 +168,28 @@ class GraphNode(Node):
         waited = time.monotonic() - start
         self.seconds["wait"] += waited
         return waited
+
+    def wait_for_start(self, ready: Callable[[], bool], what: str | Callable[[], str]) -> None:
+        """Like :meth:`spin_until`, for a run's first message, which comes only once the flow solver
+        has built its flow (a first run with ``run.flow_state: auto`` spins it up: minutes).
+
+        While a node named ``flow_solver`` is in the ROS graph the wait goes on, with a line every
+        ``graph.timeout_s``, up to ``graph.startup_timeout_s``; without one for ``graph.timeout_s``
+        it fails as :meth:`spin_until` does, naming what was missing.
+        """
+        start = time.monotonic()
+        while True:
+            try:
+                self.spin_until(ready, what)
+                return
+            except GraphError:
+                waited = time.monotonic() - start
+                if FLOW_SOLVER_NODE not in self.get_node_names() or waited >= self.startup_timeout_s:
+                    raise
+                text = what() if callable(what) else what
+                self.get_logger().info(f"still waiting for {text}: the flow solver is up (spinning up its "
+                                       f"flow?), {waited:.0f} s so far (graph.startup_timeout_s = "
+                                       f"{self.startup_timeout_s:g})")
 
     @contextmanager
     def timed(self, activity: str):

@@ -73,7 +73,7 @@ class Swimmer(GraphNode):
                                  f"in [0, {self.num_shards - 1}] (num_shards = {self.num_shards})")
         self.require_name(topics.shard_node_name(self.shard_id), f" -p shard_id:={self.shard_id}")
         graph = self.sections["graph"]
-        self.timeout_s = graph["timeout_s"]
+        self.timeout_s, self.startup_timeout_s = graph["timeout_s"], graph["startup_timeout_s"]
         self.control_timeout_s = graph["control_timeout_s"]
         self.control_max_timeouts = graph["control_max_timeouts"]
         self.on_controller_loss = graph["on_controller_loss"]
@@ -185,8 +185,8 @@ class Swimmer(GraphNode):
 
     # -- start-up --------------------------------------------------------------
     def _start(self) -> None:
-        self.spin_until(lambda: self.reference is not None,
-                        f"the flow solver's reference statistics on {topics.FLOW_REFERENCE}")
+        self.wait_for_start(lambda: self.reference is not None,
+                            f"the flow solver's reference statistics on {topics.FLOW_REFERENCE}")
         ref = self.reference
         self.shard = SwimmerShard(self.sections["swimmers"], self.state_space, dim=self.dim,
                                   length=self.length, seed=self.seed, u_rms=float(ref.u_rms),
