@@ -107,6 +107,7 @@ class RunData:
     action_labels: list[str] = field(default_factory=list)
     q_updates: int | None = 0          # None at graph.log_level study (Q is decimated)
     state_changes: int | None = 0      # at study: from the shards' last ShardStatus
+    shard_status: dict[int, Any] = field(default_factory=dict)   # shard -> its last ShardStatus
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     wavenumber: np.ndarray = field(default_factory=lambda: np.zeros(0))
     spectra: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
@@ -232,7 +233,7 @@ class _Collector:
         self.labels: tuple[list[str], list[str]] | None = None
         self.q_updates = 0
         self.state_changes = 0
-        self.status_changes: dict[int, int] = {}    # shard -> cumulative state changes (ShardStatus)
+        self.shard_status: dict[int, Any] = {}      # shard -> its last ShardStatus
         self.diagnostics: dict[str, list[float]] = {k: [] for k in _DIAGNOSTIC_SCALARS}
         self.wavenumber: np.ndarray | None = None
         self.spectra: list[np.ndarray] = []
@@ -284,7 +285,9 @@ class _Collector:
         self.state_changes += len(msg.swimmer_id)
 
     def _shard_status(self, msg: Any) -> None:
-        self.status_changes[int(msg.shard_id)] = int(msg.state_changes)
+        last = self.shard_status.get(int(msg.shard_id))
+        if last is None or int(msg.step) >= int(last.step):
+            self.shard_status[int(msg.shard_id)] = msg
 
     def _diagnostics(self, msg: Any) -> None:
         k = _array(msg.wavenumber, np.float64)
@@ -418,8 +421,10 @@ def _assemble(path: str, c: _Collector, report: RecoveryReport, decode_error: st
         run.q_values = np.stack(c.q["values"])
         run.state_labels, run.action_labels = c.labels
     run.q_updates, run.state_changes = c.q_updates, c.state_changes
+    run.shard_status = dict(c.shard_status)
     if log_level(c.parameters) == "study":     # no StateChanges logged; Q only every log_q_interval
-        run.state_changes = sum(c.status_changes.values()) if c.status_changes else None
+        run.state_changes = (sum(int(s.state_changes) for s in c.shard_status.values())
+                             if c.shard_status else None)
         run.q_updates = None
     if c.diagnostics["time"]:
         run.diagnostics = {k: np.asarray(v, dtype=np.float64) for k, v in c.diagnostics.items()}

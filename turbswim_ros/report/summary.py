@@ -42,11 +42,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import topics
 from ..core import survival
 from ..core.statistics import (MASTER, NAIVE, fit_exponential_tail, last_control_map_change,
                                mean_with_confidence)
-from ..io.mcap_read import McapDecodeError, McapError, McapLog
 from ..io.records import plain
 from .rundata import RunData
 
@@ -276,26 +274,12 @@ def control_map_summary(run: RunData) -> dict[str, Any] | None:
     }
 
 
-def _last_shard_status(path: str) -> dict[int, Any]:
-    """The last ``ShardStatus`` of each shard in the log (as far as it reads)."""
-    last: dict[int, Any] = {}
-    try:
-        with McapLog(path) as log:
-            for message in log.messages(topics.SHARD_STATUS):
-                status = message.decoded
-                if int(status.shard_id) not in last or int(status.step) >= int(last[int(status.shard_id)].step):
-                    last[int(status.shard_id)] = status
-    except (McapError, McapDecodeError, OSError):
-        pass                    # a damaged log: what was read before the damage
-    return last
-
-
 def controller_summary(run: RunData) -> dict[str, Any]:
     """Who steered the masters: ``name`` (``swimmers.controller``), ``nodes`` (for ``external``:
     the nodes the shards last saw publishing ControlAction), ``naive_fallbacks`` (iterations summed
     over shards whose masters swam ô = T̂ for want of the controller's answer) from each shard's
     last ShardStatus (``shards_reporting`` of them; logs older than these fields count 0)."""
-    statuses = _last_shard_status(run.path)
+    statuses = run.shard_status
     return {"name": run.parameters.get("swimmers", {}).get("controller", "adversarial_q"),
             "nodes": sorted({str(n) for st in statuses.values() for n in getattr(st, "controller_nodes", [])}),
             "naive_fallbacks": int(sum(int(getattr(st, "control_fallbacks", 0)) for st in statuses.values())),
