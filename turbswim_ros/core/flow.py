@@ -263,23 +263,28 @@ class Flow:
     def velocity_gradient_fields(self) -> np.ndarray:
         """Physical ``∂u_i/∂x_j`` at :attr:`time`, shape ``(dim·dim, n, …, n)``, row ``i·dim + j``.
 
-        Spectral derivatives of the (dealiased) velocity, ``i k_j û_i``, by
-        dim² inverse transforms; computed only when asked, once per step, and
-        cached like :meth:`sampling_fields` (read-only, valid until the next
-        :meth:`step`). For controllers that need the local flow's gradient
-        (e.g. surfing, ô ∝ exp(τ∇u)ᵀT̂).
+        Spectral derivatives of the (dealiased) velocity, ``i k_j û_i``;
+        computed only when asked, once per step, and cached like
+        :meth:`sampling_fields` (read-only, valid until the next :meth:`step`).
+        For controllers that need the local flow's gradient (e.g. surfing,
+        ô ∝ exp(τ∇u)ᵀT̂). An equation that knows a cheaper way gives it
+        (2D: two transforms, ``Vorticity2D.velocity_gradient``); else dim².
         """
         if self._gradient is None:
             from .fft import RealFFT
 
             d, g = self.dim, self.grid
-            if self._gradient_fft is None:
-                self._gradient_fft = RealFFT(self.n, d, batch=d * d)
-            fft, u_hat = self._gradient_fft, self.velocity_hat()
-            for i in range(d):
-                for j in range(d):
-                    np.multiply(u_hat[i], 1j * g.k[j] / g.normalisation, out=fft.spectral[i * d + j])
-            gradient = fft.backward().view()
+            if hasattr(self.equation, "velocity_gradient"):
+                gradient = self.equation.velocity_gradient(
+                    self.state_hat, self.equation.vorticity_from_fields(self.sampling_fields()))
+            else:
+                if self._gradient_fft is None:
+                    self._gradient_fft = RealFFT(self.n, d, batch=d * d)
+                fft, u_hat = self._gradient_fft, self.velocity_hat()
+                for i in range(d):
+                    for j in range(d):
+                        np.multiply(u_hat[i], 1j * g.k[j] / g.normalisation, out=fft.spectral[i * d + j])
+                gradient = fft.backward().view()
             gradient.flags.writeable = False
             self._gradient = gradient
         return self._gradient

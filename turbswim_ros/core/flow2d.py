@@ -51,6 +51,19 @@ def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out, with_vorticity):
 
 
 @numba.njit(cache=True)
+def _shear_spectra(w_hat, kx, ky, inv_k2, scale, out):
+    """out ← scale · [∂x u_x, ∂y u_x] in spectral space: −kx ky ψ̂, −ky² ψ̂ (ψ̂ = ω̂/k², u_x = ∂y ψ)."""
+    n, m = w_hat.shape
+    for i in range(n):
+        a = kx[i]
+        for j in range(m):
+            b = ky[j]
+            p = w_hat[i, j] * inv_k2[i, j] * scale
+            out[0, i, j] = -a * b * p
+            out[1, i, j] = -b * b * p
+
+
+@numba.njit(cache=True)
 def _advection(fields, o, out):
     """out ← u ∂xω + v ∂yω (physical), ∂ω stored at fields[o], fields[o + 1]."""
     n0, n1 = out.shape
@@ -114,6 +127,7 @@ class Vorticity2D:
         self._start_fft = RealFFT(n, 2, batch=5, threads=threads)
         self._product_fft = RealFFT(n, 2, batch=1, threads=threads)
         self._no_forcing = np.zeros((1, 1), dtype=complex)
+        self._gradient_fft: RealFFT | None = None       # planned on first use (velocity_gradient)
 
     # ------------------------------------------------------------ parameters
     @classmethod
@@ -166,6 +180,24 @@ class Vorticity2D:
         fft.backward()
         self._finish(fft.physical, 3, out)
         return fft.physical[:3]
+
+    def velocity_gradient(self, state_hat: np.ndarray, vorticity: np.ndarray) -> np.ndarray:
+        """Physical ``∂u_i/∂x_j`` ``(4, n, n)``, row ``2i + j``, from two inverse transforms.
+
+        ``∂x u_x`` and ``∂y u_x`` are transformed; incompressibility and the
+        physical ``vorticity`` (ω = ∂x u_y − ∂y u_x) give ``∂y u_y = −∂x u_x``
+        and ``∂x u_y = ω + ∂y u_x``.
+        """
+        if self._gradient_fft is None:
+            self._gradient_fft = RealFFT(self.grid.n, 2, batch=2)
+        fft = self._gradient_fft
+        _shear_spectra(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral)
+        shear = fft.backward()
+        gradient = np.empty((4, *shear.shape[1:]))
+        gradient[0], gradient[1] = shear[0], shear[1]
+        np.add(vorticity, shear[1], out=gradient[2])
+        np.negative(shear[0], out=gradient[3])
+        return gradient
 
     def vorticity_from_fields(self, fields: np.ndarray) -> np.ndarray:
         """``ω`` of the sampling fields ``[u, v, ω]``: shape ``(n, n)``."""
