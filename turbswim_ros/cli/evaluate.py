@@ -53,17 +53,12 @@ def _policy(path: str, policy_time: float, resolved: dict[str, dict[str, Any]]) 
 def _run_engine(config: dict[str, Any], policy: tuple[np.ndarray, int], seed: int, folder: Path,
                 fresh_flow: bool, steps: int | None) -> Path:
     from ..core.engine import Engine
-    from ..io.engine_log import EngineRecorder
-    from ..io.run_folder import write_engine_run
+    from ..io.run_folder import record_engine_run
 
     engine = Engine(frozen_config(config, seed, fresh_flow=fresh_flow),
                     messages=lambda text: print(text, file=sys.stderr, flush=True))
     engine.learner.resume_from(*policy)
-    log = folder / "run.mcap"
-    with EngineRecorder(log, engine) as recorder:
-        recorder.run(steps=steps)
-    write_engine_run(folder, engine)
-    return log
+    return record_engine_run(folder, engine, steps=steps)
 
 
 def _run_graph(args: argparse.Namespace, seed: int, folder: Path) -> Path:

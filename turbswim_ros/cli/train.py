@@ -72,19 +72,9 @@ def record(engine: Engine, args: argparse.Namespace) -> int:
     """Run the engine with its MCAP log and write the run folder beside it."""
     folder = run_folder.make_run_folder(engine.run_params.output, engine.run_params.name)
     print(f"train: run folder {folder}", file=sys.stderr)
-    from ..io.engine_log import EngineRecorder
-
-    log_path = folder / "run.mcap"
-    try:
-        with EngineRecorder(log_path, engine) as recorder:
-            try:
-                recorder.run(steps=args.steps, progress_every=args.progress_every)
-            except KeyboardInterrupt:
-                print("train: interrupted; writing what was computed", file=sys.stderr)
-    except OSError as exc:          # the log's writes go to a descriptor: name the file
-        exc.filename = exc.filename or str(log_path)
-        raise
-    run_folder.write_engine_run(folder, engine)
+    log_path = run_folder.record_engine_run(
+        folder, engine, steps=args.steps, progress_every=args.progress_every,
+        on_interrupt=lambda: print("train: interrupted; writing what was computed", file=sys.stderr))
     print(f"train: MCAP log {log_path}; summary and figures in {folder}", file=sys.stderr)
     from ..report.run_report import write_report
 

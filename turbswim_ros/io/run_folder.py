@@ -68,6 +68,35 @@ def write_run_outputs(folder: Path, arrivals: Any, learner: Any,
     write_table(folder / "flow_diagnostics.csv", flow_diagnostics)
 
 
+def record_engine_run(folder: Path, engine: Any, *, policy: Any = None, steps: int | None = None,
+                      progress_every: int = 500, on_interrupt: Callable[[], None] | None = None) -> Path:
+    """Run ``engine`` with its MCAP log ``folder/run.mcap``, then write the run folder beside it.
+
+    ``policy``: the log's :class:`~.log_policy.LoggingPolicy` (default: the
+    engine's); ``steps``: iterations (default: ``run.duration``). An OSError of
+    the log names its file. On Ctrl-C the log is finished; with ``on_interrupt``
+    it is called and the outputs of what was computed are still written,
+    without it the ``KeyboardInterrupt`` goes on (no outputs: e.g. a sweep
+    point redone later). Returns the log's path.
+    """
+    from .engine_log import EngineRecorder
+
+    log_path = Path(folder) / "run.mcap"
+    try:
+        with EngineRecorder(log_path, engine, policy=policy) as recorder:
+            try:
+                recorder.run(steps=steps, progress_every=progress_every)
+            except KeyboardInterrupt:
+                if on_interrupt is None:
+                    raise
+                on_interrupt()
+    except OSError as exc:          # the log's writes go to a descriptor: name the file
+        exc.filename = exc.filename or str(log_path)
+        raise
+    write_engine_run(folder, engine)
+    return log_path
+
+
 def write_engine_run(folder: Path, engine: Any) -> None:
     """``params.yaml``, the plain-array outputs and the learner checkpoint of an in-process
     engine run (beside its log), as the graph's learner writes them."""

@@ -258,18 +258,13 @@ def _run_engine(folder: Path, config: Mapping[str, Any], meta: Mapping[str, Any]
 
     from ..core.engine import Engine
     from ..core.progress import ProgressPrinter
-    from ..io.engine_log import EngineRecorder
     from ..io.log_policy import LoggingPolicy
-    from ..io.run_folder import write_engine_run
+    from ..io.run_folder import record_engine_run
 
     engine = Engine(config, progress=ProgressPrinter(stream=out),
                     messages=lambda text: print(text, file=out, flush=True))
-    log_path = folder / "run.mcap"
     policy = replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=meta["swimmer_state_interval"])
-    with EngineRecorder(log_path, engine, policy=policy) as recorder:
-        recorder.run(progress_every=5000)
-    write_engine_run(folder, engine)
-    return log_path
+    return record_engine_run(folder, engine, policy=policy, progress_every=5000)
 
 
 def _run_graph(folder: Path, meta: Mapping[str, Any], python: str, out: TextIO) -> Path | None:
