@@ -89,7 +89,8 @@ def test_logged_records_are_checked_against_the_policy_and_the_step():
     from turbswim_ros.nodes.input_checks import LoggedTopicChecks
 
     policy = LoggingPolicy.from_sections({"diagnostics_interval": 10},
-                                         {**GRAPH, "status_interval": 10, "snapshot_decimation": 1})
+                                         {**GRAPH, "status_interval": 10, "snapshot_decimation": 1,
+                                          "log_level": "full"})
     checks = LoggedTopicChecks(policy, np.array([2, 2]), 2)
     status = lambda step, shard=0, swimmers=6: SimpleNamespace(  # noqa: E731
         step=step, shard_id=shard, num_shards=2, num_swimmers=swimmers)
