@@ -51,8 +51,8 @@ from ..core.params import ParameterError
 from ..core.run_file import qualified
 from ..io.cdr import MessageEncoder
 from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
-from .graph_io import Rejected
 from ..topics import FLOW_SOLVER_NODE, shard_node_name
+from .graph_io import Rejected
 from .input_checks import Rejections
 from .senders import PinConflict, SenderPin, gid_of
 
@@ -68,6 +68,10 @@ READER_DEPTH = 1000
 
 class GraphError(RuntimeError):
     """The node cannot go on (a timeout, a lost peer); it exits with status 1 and this text."""
+
+
+class WaitTimeout(GraphError):
+    """A bounded wait (:meth:`GraphNode.spin_until`) ran out: what was awaited never came."""
 
 
 class Interrupted(Exception):
@@ -163,7 +167,7 @@ class GraphNode(Node):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 text = what() if callable(what) else what
-                raise GraphError(f"timed out after {limit:g} s (graph.timeout_s) waiting for {text}")
+                raise WaitTimeout(f"timed out after {limit:g} s (graph.timeout_s) waiting for {text}")
             self.spin_once(min(_POLL_S, remaining))
         waited = time.monotonic() - start
         self.seconds["wait"] += waited
@@ -182,7 +186,7 @@ class GraphNode(Node):
             try:
                 self.spin_until(ready, what)
                 return
-            except GraphError:
+            except WaitTimeout:                   # (a pin conflict or any other error: raised)
                 waited = time.monotonic() - start
                 if FLOW_SOLVER_NODE not in self.get_node_names() or waited >= self.startup_timeout_s:
                     raise
@@ -503,5 +507,5 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     return status
 
 
-__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "GraphNode", "Interrupted",
+__all__ = ["EXIT_ERROR", "EXIT_OK", "EXIT_PARAMETER", "GraphError", "GraphNode", "Interrupted", "WaitTimeout",
            "StopFlag", "node_main", "run_node"]
