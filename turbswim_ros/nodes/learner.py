@@ -50,7 +50,6 @@ from ..core.shard import shard_bounds
 from ..core.states import state_space as make_state_space
 from ..core.statistics import ArrivalLog
 from ..io import run_folder
-from ..io.cdr import MessageEncoder
 from ..io.checkpoint import learner_for_run, save_checkpoint
 from ..io.engine_log import reference_parameters
 from ..io.graph_log import MCAP_NAME, GraphRecorder
@@ -82,7 +81,6 @@ class LearnerNode(GraphNode):
         self._types = {"Arrivals": Arrivals, "StateChanges": StateChanges, "FlowDiagnostics": FlowDiagnostics,
                        "String": String, "Clock": Clock, "SwimmerStates": interfaces.SwimmerStates,
                        "ShardStatus": interfaces.ShardStatus, "VorticitySnapshot": interfaces.VorticitySnapshot}
-        self._QMatrix = QMatrix
         self.sections, self.given = declare_sections(self, SECTIONS)
         self.require_name(topics.LEARNER_NODE)
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
@@ -124,7 +122,6 @@ class LearnerNode(GraphNode):
         self.graph_nodes = {topics.FLOW_SOLVER_NODE, topics.LEARNER_NODE, "naive_controller",
                             *topics.shard_senders(self.num_shards)}
         self.recorder = GraphRecorder(self.folder, self.sections, self.policy, topics.type_of)
-        self._encoder = MessageEncoder()
         self._closed = False
         if graph["mcap_flush_interval"] and np.isfinite(graph["mcap_flush_interval"]):
             self.create_timer(min(graph["mcap_flush_interval"], 1.0), self.recorder.flush_if_due)
@@ -343,9 +340,7 @@ class LearnerNode(GraphNode):
 
     def _publish_q(self, step: int, applied: Any, *, time: float) -> bytes:
         """Publish the current Q; return its CDR bytes (what the log keeps)."""
-        record = self._q_record(step, applied, time)
-        self.q_publisher.publish(fill(self._QMatrix(), record))
-        return self._encoder.encode(topics.type_of(topics.Q_MATRIX), record)
+        return self.send(self.q_publisher, self._q_record(step, applied, time))   # encoded once
 
     # -- the lockstep ------------------------------------------------------------
     def run(self) -> None:

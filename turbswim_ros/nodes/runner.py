@@ -303,8 +303,8 @@ class GraphNode(Node):
         return self.create_subscription(msg_type, topic, offer, qos, raw=True)
 
     # -- output ------------------------------------------------------------
-    def send(self, publisher: Any, record: Mapping[str, Any]) -> None:
-        """Publish a :mod:`turbswim_ros.io.records` dict as the project's canonical CDR bytes.
+    def send(self, publisher: Any, record: Mapping[str, Any]) -> bytes:
+        """Publish a :mod:`turbswim_ros.io.records` dict as the project's canonical CDR bytes; return them.
 
         rclpy's serializer leaves alignment padding as the reused buffer had
         it; these bytes (``io.cdr.MessageEncoder``) have zero padding and nothing
@@ -312,7 +312,9 @@ class GraphNode(Node):
         and the graph's payloads equal the engine's byte for byte.
         """
         cls = publisher.msg_type
-        publisher.publish(self._encoder.encode(f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}", record))
+        data = self._encoder.encode(f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}", record)
+        publisher.publish(data)
+        return data
 
     # -- parameters at run time (ros2 param set) ---------------------------
     def live_parameters(self) -> dict[str, Callable[[Any], None]]:

@@ -60,7 +60,7 @@ class SenderPin:
                  *, patience_s: float = 10.0, clock: Callable[[], float] = time.monotonic) -> None:
         self.topic, self.roles, self.lookup = topic, dict(roles), lookup
         self.patience_s, self.clock = patience_s, clock
-        self.pinned: dict[bytes, tuple[str, Hashable]] = {}   # gid -> (node name, role)
+        self.pinned: dict[bytes, Hashable] = {}               # gid -> role
         self.by_name: dict[str, bytes] = {}                   # node name -> its pinned gid
         self.refused: dict[bytes, str] = {}                   # gid -> why its messages are refused
         self.held: list[tuple[float, bytes, Any]] = []        # (since, gid, item), arrival order
@@ -106,7 +106,7 @@ class SenderPin:
     def _verdict(self, gid: bytes) -> tuple[Hashable, str | None] | None:
         """``(role, None)``, ``(None, reason)``, or None while the publisher cannot be named."""
         if gid in self.pinned:
-            return self.pinned[gid][1], None
+            return self.pinned[gid], None
         if gid in self.refused:
             return None, self.refused[gid]
         if not gid:
@@ -130,7 +130,7 @@ class SenderPin:
                                   "domain (give each its own ROS_DOMAIN_ID) or an impostor; the graph's "
                                   "messages cannot be told apart")
             self.by_name[name] = gid
-            self.pinned[gid] = (name, self.roles[name])
+            self.pinned[gid] = self.roles[name]
             return self.roles[name], None
         return None                              # data before discovery: wait for the graph
 
