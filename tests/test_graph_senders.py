@@ -74,7 +74,7 @@ def test_the_gid_of_a_message_info():
     assert gid_of(None) == b"" and gid_of({"publisher_gid": None}) == b""
 
 
-STEPS = 300
+STEPS = 600
 LATE = 3        # fakes of the last steps may reach the learner after it closed
 
 
@@ -97,12 +97,17 @@ def test_an_impostor_answering_every_step_changes_nothing(ros_built, rclpy_conte
     impostors = [rclpy.create_node("intruder", context=rclpy_context)]
     executor.add_node(impostors[0])
     clocks: list = []
-    impostors[0].create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
     publishers = [impostors[0].create_publisher(msgs.StateChanges, topics.STATE_CHANGES, lockstep_qos())]
     process = spawn_built(launch_command(config, tmp_path / "runs", "impostor", "--shards", "2"))
-    sent = 0
+    sent = [0, 0]                                # fakes per impostor
     try:
         deadline = time.monotonic() + 240
+        # The intruder observes /clock (the flow solver waits for it: graph.clock_observers) only once
+        # the learner has matched its publisher, so that it answers every step from step 0 on.
+        while not publishers[0].get_subscription_count() and process.poll() is None:
+            assert time.monotonic() < deadline, "the learner never matched the intruder's publisher"
+            executor.spin_once(timeout_sec=0.02)
+        impostors[0].create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
         answered = 0
         while process.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.02)
@@ -111,16 +116,14 @@ def test_an_impostor_answering_every_step_changes_nothing(ros_built, rclpy_conte
                 executor.add_node(impostors[1])
                 publishers.append(impostors[1].create_publisher(msgs.StateChanges, topics.STATE_CHANGES,
                                                                 lockstep_qos()))
-            if not all(publisher.get_subscription_count() for publisher in publishers):
-                answered = len(clocks)           # a fake sent before the learner matched is lost: skip
-                continue
             while answered < len(clocks) and answered < STEPS:
                 stamp = clocks[answered].clock
                 fake = msgs.StateChanges(step=answered, time=stamp.sec + stamp.nanosec * 1e-9, shard_id=0,
                                          num_arrivals=0, final=answered % 2 == 1)
-                for publisher in publishers:
-                    publisher.publish(fake)
-                    sent += 1
+                for k, publisher in enumerate(publishers):
+                    if publisher.get_subscription_count():   # sent before the learner matched: lost
+                        publisher.publish(fake)
+                        sent[k] += 1
                 answered += 1
     finally:
         executor.shutdown()
@@ -128,7 +131,10 @@ def test_an_impostor_answering_every_step_changes_nothing(ros_built, rclpy_conte
             node.destroy_node()
     out, _ = process.communicate(timeout=60)
     assert process.returncode == 0, f"the graph must finish under an impostor:\n{out[-6000:]}"
-    assert sent >= 200, f"the impostor answered {sent // 2} steps only (DDS matched it late)"
+    assert sent[0] == STEPS and sent[1] > 0, (
+        f"fakes sent: intruder {sent[0]} (expected every one of the {STEPS} steps), second swimmer_0 "
+        f"{sent[1]}")
+    sent = sum(sent)
     refused = closing_counts(out)["learner"].get(topics.STATE_CHANGES, 0)
     reasons = re.search(rf"{re.escape(topics.STATE_CHANGES)}: ([^|;)]*)", out.split("[learner]")[-1])
     assert sent - 2 * LATE <= refused <= sent and reasons and reasons.group(1) == f"foreign {refused}", (
