@@ -38,6 +38,16 @@ def command_line(pid: int) -> str:
         return ""
 
 
+def node_pid(launcher: subprocess.Popen, name: str) -> int:
+    """The process id of graph node ``name`` (``swimmer_0``, ``flow_solver``) under the launcher."""
+    pids = children(launcher.pid)                       # tools/env.sh execs: the launcher itself
+    for pid in pids:
+        line = command_line(pid)
+        if (f"__node:={name}" in line if name.startswith("swimmer_") else name in line):
+            return pid
+    raise AssertionError(f"no process of node {name} among {[(p, command_line(p)) for p in pids]}")
+
+
 def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: float = 40.0) -> list[int]:
     """SIGKILL ``launcher``, wait up to ``grace`` s for ``pids`` to end; return (and SIGKILL) those left."""
     launcher.kill()

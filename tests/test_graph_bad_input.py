@@ -20,7 +20,9 @@
 from __future__ import annotations
 
 import array
+import os
 import re
+import signal
 import subprocess
 import time
 
@@ -28,6 +30,7 @@ import numpy as np
 import pytest
 import yaml
 
+from processes import node_pid
 from turbswim_ros import topics
 from test_graph import (BASE, NUM_SWIMMERS, assert_same_learning, engine_reference, extract,
                         launch_command, write_config)
@@ -95,17 +98,58 @@ def _spin_until(executor, predicate, timeout: float, what: str) -> None:
 
 
 def inject_while_running(executor, process, clocks: list, publishers: dict, receivers: dict,
-                         after_step: int, send, what: str) -> None:
-    """Once the graph is past ``after_step`` and every receiver matched its publisher, ``send()``;
-    then wait for the graph to finish (failing with its output if it ended too early)."""
+                         after_step: int, send, what: str, total_steps: int) -> None:
+    """Once the graph is past ``after_step`` and every receiver matched its publisher, hold the graph,
+    ``send(topics)`` the messages of those topics, and let the graph go on only once every reader
+    has them; then wait for it to finish.
+
+    The graph is held by stopping one of its nodes (SIGSTOP, well under ``graph.timeout_s``):
+    the others then wait for it, spinning, so none can finish before the messages reach it,
+    however far this process lags behind a loaded machine (a burst sent near the end of a run
+    once reached shards that had already exited). A stopped node's readers take nothing
+    (what is sent to it arrives by a retransmission seconds later), so the messages for the
+    flow solver are sent while ``swimmer_0`` holds the graph, and the rest while the flow
+    solver holds it (it is stopped before the swimmer resumes: the graph is never free in
+    between). The held step is read from the /clock messages this process has drained.
+    """
     _spin_until(executor, lambda: len(clocks) > after_step or process.poll() is not None, 120,
                 f"the graph to pass step {after_step}")
     assert process.poll() is None, f"the graph ended before the {what}:\n" + process.stdout.read()
     _spin_until(executor, lambda: all(publishers[t].get_subscription_count() >= k
                                       for t, k in receivers.items()),
                 30, f"the graph's subscriptions to match the {what}")
-    send()
+    swimmer, flow_solver = node_pid(process, "swimmer_0"), node_pid(process, topics.FLOW_SOLVER_NODE)
+    to_flow_solver = [topic for topic in publishers if topic == topics.SAMPLE_REQUESTS]
+    to_others = [topic for topic in publishers if topic not in to_flow_solver]
+    os.kill(swimmer, signal.SIGSTOP)
+    try:
+        seen, quiet_until = len(clocks), time.monotonic() + 0.5    # drain the clocks sent before the hold
+        while time.monotonic() < quiet_until:
+            executor.spin_once(timeout_sec=0.05)
+            if len(clocks) != seen:
+                seen, quiet_until = len(clocks), time.monotonic() + 0.5
+        assert seen < total_steps - 1, (
+            f"the graph was at step {seen} of {total_steps} when held: too late for the {what}")
+        send(to_flow_solver)
+        _acknowledged(publishers, to_flow_solver, what)
+        os.kill(flow_solver, signal.SIGSTOP)
+    finally:
+        os.kill(swimmer, signal.SIGCONT)
+    try:
+        send(to_others)
+        _acknowledged(publishers, to_others, what)
+    finally:
+        os.kill(flow_solver, signal.SIGCONT)
     _spin_until(executor, lambda: process.poll() is not None, 120, "the graph to finish")
+
+
+def _acknowledged(publishers: dict, names: list, what: str) -> None:
+    """Every reader of each publisher in ``names`` has received what it sent (bounded)."""
+    from rclpy.duration import Duration
+
+    for topic in names:
+        assert publishers[topic].wait_for_all_acked(Duration(seconds=60)), (
+            f"the {what} on {topic} did not reach its readers within 60 s")
 
 
 def _doubles(values) -> array.array:
@@ -208,12 +252,14 @@ def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_co
     receivers = {topics.SAMPLE_REQUESTS: 1, topics.flow_samples(0): 1, topics.Q_MATRIX: 2,
                  topics.STATE_CHANGES: 1, topics.ARRIVALS: 1}
     process = spawn_built(launch_command(config, tmp_path / "runs", "injected", "--shards", "2"))
-    def send() -> None:
+    def send(selected) -> None:
         for topic, msg, _ in bad:
-            publishers[topic].publish(msg)
+            if topic in selected:
+                publishers[topic].publish(msg)
     try:
         # inject once every receiver is connected and step 0 is well past (so "stale" is stale)
-        inject_while_running(executor, process, clocks, publishers, receivers, 9, send, "injection")
+        inject_while_running(executor, process, clocks, publishers, receivers, 9, send, "injection",
+                             INJECT_STEPS)
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -214,7 +214,6 @@ def closing_counts(out: str) -> dict[str, dict[str, int]]:
 def test_fuzzed_graph_survives_counts_every_rejection_and_equals_the_engine(
         ros_built, rclpy_context, spawn_built, run_built, tmp_path):
     import rclpy
-    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
@@ -241,15 +240,13 @@ def test_fuzzed_graph_survives_counts_every_rejection_and_equals_the_engine(
     batches = {topic: [fuzzer.raw(9 if topic == topics.CLOCK else 96) for _ in range(PER_TOPIC)]
                + [fuzzer.typed(topic, types[topic]) for _ in range(PER_TOPIC)] for topic in publishers}
     process = spawn_built(launch_command(config, tmp_path / "runs", "fuzzed", "--shards", str(num_shards)))
-    def send() -> None:
-        for k in range(2 * PER_TOPIC):                 # interleaved: every topic is hit at once
-            for topic, batch in batches.items():
-                publishers[topic].publish(batch[k])
-        for publisher in publishers.values():
-            publisher.wait_for_all_acked(Duration(seconds=10))
+    def send(selected) -> None:
+        for k in range(2 * PER_TOPIC):                 # interleaved: the topics are hit at once
+            for topic in selected:
+                publishers[topic].publish(batches[topic][k])
     try:
         inject_while_running(executor, process, clocks, publishers, receivers(num_shards), START_STEP,
-                             send, "fuzzing")
+                             send, "fuzzing", FUZZ_STEPS)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -265,7 +262,9 @@ def test_fuzzed_graph_survives_counts_every_rejection_and_equals_the_engine(
             got = counted[reader].get(topic, 0)
             assert got == len(batch), (
                 f"{reader} refused {got} message(s) on {topic}, the fuzzer sent {len(batch)} that no "
-                f"node may accept (seed {SEED}): each must be refused and counted, no real one refused")
+                f"node may accept (seed {SEED}): each must be refused and counted, no real one refused; "
+                f"its lines:\n" + "\n".join(line for line in out.splitlines()
+                                              if line.startswith(f"[{reader}]"))[-4000:])
 
     folder = tmp_path / "runs" / "fuzzed"
     got, _ = extract(run_built, tmp_path, folder)

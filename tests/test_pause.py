@@ -17,7 +17,7 @@ import subprocess
 import time
 
 import pytest
-from processes import children, command_line
+from processes import node_pid
 from test_graph import (assert_same_learning, engine_reference, extract, launch_command,
                         wait_for_lockstep, write_config)
 
@@ -32,16 +32,6 @@ STEPS = 1200                # long enough that the pause falls in the middle of 
 @pytest.fixture(scope="module")
 def reference() -> dict:
     return engine_reference(steps=STEPS)
-
-
-def node_pid(launcher: subprocess.Popen, name: str) -> int:
-    """The process id of graph node ``name`` (``swimmer_0``, ``flow_solver``) under the launcher."""
-    pids = children(launcher.pid)                       # tools/env.sh execs: the launcher itself
-    for pid in pids:
-        line = command_line(pid)
-        if (f"__node:={name}" in line if name.startswith("swimmer_") else name in line):
-            return pid
-    raise AssertionError(f"no process of node {name} among {[(p, command_line(p)) for p in pids]}")
 
 
 @pytest.mark.parametrize("node", ["swimmer_0", "flow_solver"])
