@@ -48,7 +48,7 @@ BAD_PARAMETERS = [
     ("flow_solver", {"flow": {"n": 33}}, [], "flow.n", "even integer in [8, 2048]"),
     ("learner", {"learning": {"epsilon": 1.5}}, [], "learning.epsilon", "[0, 1]"),
     ("swimmer", {"swimmers": {"controller": "telepathy"}}, [], "swimmers.controller",
-     "'adversarial_q', 'naive', 'surfing', 'external'"),
+     "'adversarial_q', 'naive', 'surfing', 'compensating', 'external'"),
     ("swimmer", {}, ["-p", "shard_id:=5"], "shard_id", "[0, 1]"),
 ]
 

@@ -190,3 +190,18 @@ def test_terminal_change_ignores_next_state():
                                            reward=[1.0], terminal=[True]))
     assert applied.q_new[0] == pytest.approx(0.5 * 10.0 + 0.5 * 1.0), \
         "an arrival updates toward R alone, whatever next_state holds"
+
+
+def test_a_random_initial_q_is_drawn_once_from_the_arbitration_generator():
+    """q_initial_spread s: Q(s, a) = q_initial + s·U(−1, 1), reproducible for a seed; s = 0 draws nothing."""
+    flat = Learner(12, 4, {"q_initial": 0.5}, seed=3)
+    assert np.array_equal(flat.q, np.full((12, 4), 0.5))
+    untouched = np.random.default_rng(3)
+    assert flat.rng.uniform() == untouched.uniform(), "a flat Q must not consume an arbitration draw"
+    a = Learner(12, 4, {"q_initial": 0.5, "q_initial_spread": 0.1}, seed=3)
+    b = Learner(12, 4, {"q_initial": 0.5, "q_initial_spread": 0.1}, seed=3)
+    assert np.array_equal(a.q, b.q), "the random start must be reproducible for a seed"
+    assert np.all(np.abs(a.q - 0.5) <= 0.1) and np.unique(a.q).size == 48
+    assert np.array_equal(a.history.snapshots()[2][0], a.q), "the version-0 snapshot is the random start"
+    with pytest.raises(ParameterError, match="q_initial_spread"):
+        Learner(12, 4, {"q_initial_spread": -1.0}, seed=3)

@@ -49,3 +49,31 @@ def test_sweep_evaluate_freezes_every_policy_is_resumable_and_tabulated(tmp_path
     aggregate = json.loads((sweep.folder / "aggregate.json").read_text())
     (group,) = aggregate["evaluation"]
     assert group["ratio"] == pytest.approx(np.mean(ratios)) and group["training_seeds"] == "1 2"
+    assert aggregate["files"]["evaluation_figure"].endswith("evaluation.png")
+    assert (sweep.folder / "evaluation.png").stat().st_size > 10_000, "the frozen-evaluation figure"
+
+
+def test_the_evaluation_figure_draws_every_variant_and_skips_an_unevaluated_sweep(tmp_path):
+    """Variants (e.g. the strategies of config/sweep_strategies.yaml) side by side at each point."""
+    from types import SimpleNamespace
+
+    from turbswim_ros.sweep.figure import evaluation_figure
+
+    def record(smart, naive):
+        ratio = smart / naive
+        return {"smart_tau_omega": {"mean": smart, "low": smart - 2, "high": smart + 2},
+                "naive_tau_omega": {"mean": naive, "low": naive - 3, "high": naive + 3},
+                "ratio_smart_over_naive": {"mean": ratio, "low": ratio - 0.05, "high": ratio + 0.05}}
+    rows = []
+    for k, (variant, vs, b, smart) in enumerate([("adversarial_q", 1.0, 0.5, 40.0), ("surfing", 1.0, 0.5, 45.0),
+                                                 ("adversarial_q", 2.0, 2.0, 20.0), ("surfing", 2.0, 2.0, 30.0)]):
+        folder = tmp_path / f"p{k}"
+        (folder / "evaluation").mkdir(parents=True)
+        (folder / "evaluation" / "evaluation.json").write_text(json.dumps(record(smart, 55.0)))
+        rows.append(SimpleNamespace(folder=str(folder), variant=variant, swim_speed_ratio=vs,
+                                    reorientation_ratio=b))
+    path = evaluation_figure(rows, tmp_path / "evaluation.png", title="strategies")
+    assert path is not None and path.stat().st_size > 10_000
+    bare = [SimpleNamespace(folder=str(tmp_path / "none"), variant="v", swim_speed_ratio=1.0,
+                            reorientation_ratio=0.5)]
+    assert evaluation_figure(bare, tmp_path / "no.png") is None and not (tmp_path / "no.png").exists()

@@ -183,6 +183,8 @@ class Learner:
         self.num_actions = int(num_actions)
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.q = np.full((self.num_states, self.num_actions), self.params.q_initial, dtype=np.float64)
+        if self.params.q_initial_spread > 0:      # a random start (the paper does not state Q's)
+            self.q += self.params.q_initial_spread * self.rng.uniform(-1.0, 1.0, size=self.q.shape)
         self.version = 0
         self.history = UpdateHistory()
         #: the learning parameters a restored learner's checkpoint was written with (else None)

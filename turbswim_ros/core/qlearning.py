@@ -49,6 +49,9 @@ PARAMETERS: tuple[Parameter, ...] = (
               kind="str", choices=UPDATE_RULES),
     Parameter("q_initial", 0.0, "initial value of every Q(s, a) (with tie_break 'lowest', equal "
               "values make the greedy action 0 = T̂, naive)", unit="length"),
+    Parameter("q_initial_spread", 0.0, "half-width s of a random initial Q: every Q(s, a) = q_initial + "
+              "s·U(−1, 1), drawn once from the arbitration generator before the first iteration "
+              "(0: a flat Q, no draw)", unit="length", low=0.0),
     Parameter("tie_break", "random", "greedy action among equal Q(s, a): 'random' (uniformly among "
               "the maxima, drawn per decision, the textbook rule: from a flat Q the smart swimmers "
               "start with random actions) or 'lowest' index (they start naive, and a naive master's "

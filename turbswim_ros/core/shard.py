@@ -40,9 +40,10 @@ from .states import StateSpace
 from .sensing import (ARRIVED, CHANGED, CHOOSE, TERMINAL, Population, SenseConstants, SenseOutput,
                       control_of_rows, sense_kernel)
 from .statistics import MASTER, NAIVE
+from .compensation import compensating_directions
 from .surfing import surfing_directions
 
-CONTROLLERS = ("adversarial_q", "naive", "surfing", "external")
+CONTROLLERS = ("adversarial_q", "naive", "surfing", "compensating", "external")
 #: Controllers that always need the velocity gradient ∂u_i/∂x_j sampled at the swimmers (extra sample
 #: columns); ``external`` samples it when ``observe_velocity_gradient`` asks (:func:`needs_velocity_gradient`).
 GRADIENT_CONTROLLERS = ("surfing",)
@@ -67,9 +68,12 @@ PARAMETERS = (
               low=0.0, high=0.5, low_open=True),
     Parameter("controller", "adversarial_q", "how masters choose ô: adversarial_q (ε-greedy on the "
               "shared Q), naive (ô = T̂), surfing (ô ∝ exp(τ∇u)ᵀT̂, Monthiller et al. 2022), "
-              "external (ô from an external controller)", kind="str", choices=CONTROLLERS),
+              "compensating (ô cancels the vorticity's turn of p̂ = T̂), external (ô from an "
+              "external controller)", kind="str", choices=CONTROLLERS),
     Parameter("surfing_time", 1.0, "horizon τ of the surfing strategy, in units of τ_Ω (0: naive)",
               unit="tau_omega", low=0.0),
+    Parameter("compensation_gain", 1.0, "gain g of the compensating controller: ô_⊥ = −g B ω × T̂ "
+              "(1: the vorticity's turn of p̂ = T̂ cancelled; 0: naive)", low=0.0),
     Parameter("observe_velocity_gradient", False, "with controller external: sample ∂u_i/∂x_j at the "
               "swimmers and send it in ControlObservation.velocity_gradient (surfing always samples "
               "it)", kind="bool"),
@@ -294,6 +298,10 @@ class SwimmerShard:
             rows = np.arange(count)
             self.apply_control(rows, np.full(count, -1), surfing_directions(
                 gradient, target_direction, self.surfing_horizon))
+        elif self.controller == "compensating":   # ô from the local vorticity, every iteration
+            rows = np.arange(count)
+            self.apply_control(rows, np.full(count, -1), compensating_directions(
+                master.vorticity, target_direction, self.reorientation_time, self.params.compensation_gain))
 
         # Re-release arrived swimmers; they sit still this step (sampled first at step + 1).
         if arrived_master.size:

@@ -483,6 +483,12 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
         files["evaluation_md"] = out / "evaluation_table.md"
         files["evaluation_md"].write_text(evaluation_markdown(evaluated), encoding="utf-8")
         files["evaluation_csv"] = write_table(out / "evaluation_table.csv", evaluated, cell=_cell)
+        if figures:
+            from .figure import evaluation_figure
+
+            drawn = evaluation_figure(rows, out / "evaluation.png", title=f"{title}: frozen evaluation")
+            if drawn is not None:
+                files["evaluation_figure"] = drawn
     summary = {"folder": str(folder), "points": len(rows), "missing": missing, "evaluation": evaluated,
                "groups": [asdict(g) for g in groups], "rows": [asdict(r) for r in rows],
                "files": {k: str(v) for k, v in files.items()}}

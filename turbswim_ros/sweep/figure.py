@@ -161,4 +161,81 @@ def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, ti
     return path
 
 
-__all__ = ["learning_figure", "sweep_figure"]
+def evaluation_figure(rows: Sequence[Any], path: str | Path, *, title: str = "") -> Path | None:
+    """The frozen-policy phase of a sweep, one marker per variant at each (Ṽ_s, B̃): PNG at ``path``.
+
+    Panel (a): ⟨T⟩/τ_Ω of each variant's frozen controller (filled) and of the
+    naive swimmers of the same runs (open, grey), mean over the evaluation
+    seeds with its t interval (one training seed) or over the training seeds'
+    policies (several). Panel (b): ⟨T⟩_smart/⟨T⟩_naive with the same
+    intervals, against 1. ``rows``: the aggregate's point rows; None (and no
+    file) where no point has been evaluated.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..core.statistics import t_interval
+    from ..report.figures import STYLE
+    from .evaluation import read_evaluation
+
+    found: dict[tuple[float, float], dict[str, list[dict[str, Any]]]] = {}
+    for row in rows:
+        record = read_evaluation(row.folder) if getattr(row, "folder", None) else None
+        if record is not None:
+            key = (row.swim_speed_ratio, row.reorientation_ratio)
+            found.setdefault(key, {}).setdefault(row.variant, []).append(record)
+    if not found:
+        return None
+
+    def summary(records: list[dict[str, Any]], field: str) -> tuple[float, float, float]:
+        if len(records) == 1:                        # one policy: the interval over its evaluation seeds
+            value = records[0][field]
+            return value["mean"], value["low"], value["high"]
+        return t_interval([r[field]["mean"] for r in records])
+
+    points = sorted(found, key=lambda k: (k[1], k[0]))
+    variants = sorted({v for per in found.values() for v in per})
+    path = Path(path)
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(4.2 + 1.3 * len(points), 4.4))
+        FigureCanvasAgg(fig)
+        ax_t, ax_ratio = fig.subplots(1, 2)
+        width = 0.8 / (len(variants) + 1)
+        x = np.arange(len(points), dtype=float)
+        for j, variant in enumerate(variants + ["naive"]):
+            colour = "0.45" if variant == "naive" else B_COLOURS[j % len(B_COLOURS)]
+            offset = (j - len(variants) / 2) * width
+            for axis, field in ((ax_t, "smart_tau_omega"), (ax_ratio, "ratio_smart_over_naive")):
+                if variant == "naive" and axis is ax_ratio:
+                    continue
+                values = []
+                for key in points:
+                    per = found[key]
+                    records = per.get(variant) or (next(iter(per.values())) if variant == "naive" else None)
+                    name = "naive_tau_omega" if variant == "naive" else field
+                    values.append(summary(records, name) if records else (math.nan,) * 3)
+                mean, low, high = (_finite(list(v)) for v in zip(*values))
+                err = np.vstack([mean - low, high - mean])
+                err = np.where(np.isfinite(err), err, 0.0)
+                axis.errorbar(x + offset, mean, yerr=err, fmt="o", color=colour, capsize=3,
+                              markerfacecolor="white" if variant == "naive" else colour, label=variant)
+        labels = [f"Ṽ_s={vs:g}\nB̃={b:g}" for vs, b in points]
+        for axis in (ax_t, ax_ratio):
+            axis.set_xticks(x)
+            axis.set_xticklabels(labels, fontsize=8)
+        ax_t.set_ylabel(r"$\langle T\rangle/\tau_\Omega$ (frozen)")
+        ax_t.set_title("(a) mean travel time, frozen controllers", fontsize=9)
+        ax_t.legend(fontsize=7, loc="best")
+        ax_ratio.axhline(1.0, color="black", linewidth=0.8)
+        ax_ratio.set_ylabel(r"$\langle T\rangle_{smart}/\langle T\rangle_{naive}$")
+        ax_ratio.set_title("(b) against naive in the same flows (95 % t)", fontsize=9)
+        if title:
+            fig.suptitle(title, fontsize=11)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
+    return path
+
+
+__all__ = ["evaluation_figure", "learning_figure", "sweep_figure"]

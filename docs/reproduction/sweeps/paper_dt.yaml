@@ -6,13 +6,13 @@ sweep:
   name: paper_dt
   output: runs/sweeps
   runner: engine
-  processes: 1
+  processes: 0
   n: 128
   num_swimmers: 2000
   cache_dir: cache
   swim_speed_ratios: [1.0]
   reorientation_ratios: [0.5]
-  seeds: [1, 2, 3]
+  seeds: [1, 2, 3, 4, 5]
   training_tau: 100.0
   measurement_tau: 50.0
   diagnostics_interval: 40000
