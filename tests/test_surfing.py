@@ -6,17 +6,20 @@
 * A swimmer of a ``surfing`` shard in a steady linear flow steers where the
   formula says and turns its p̂ toward that ô.
 * With ``surfing_time: 0`` the surfing controller is bitwise the naive one.
+* The batched exponential equals scipy's matrix by matrix, and is exact on a
+  rotation, a diagonal and zero.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.linalg import expm
 
 from turbswim_ros.core.engine import Engine
 from turbswim_ros.core.shard import SwimmerShard, sample_width
 from turbswim_ros.core.states import state_space
-from turbswim_ros.core.surfing import surfing_directions
+from turbswim_ros.core.surfing import batched_expm, surfing_directions
 
 L = 2 * np.pi
 
@@ -110,3 +113,25 @@ def test_a_surfing_graph_equals_the_surfing_engine(run_built, ros_built, tmp_pat
     folder = run_graph(run_built, tmp_path, "surfing", "--shards", "2", "--controller", "surfing")
     got, _ = extract(run_built, tmp_path, folder)
     assert_same_learning(got, engine_reference("surfing"), "surfing graph (2 shards) vs engine")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_batched_exponential_equals_scipy_matrix_by_matrix(dim):
+    """batched_expm (scaling and squaring, Taylor) against scipy.linalg.expm one matrix at a time."""
+    rng = np.random.default_rng(20 + dim)
+    for scale, tolerance in [(1e-6, 1e-15), (0.3, 1e-14), (1.0, 1e-12), (5.0, 1e-11)]:
+        m = scale * rng.normal(size=(300, dim, dim))
+        want = np.stack([expm(a) for a in m])
+        got = batched_expm(m)
+        size = np.abs(want).max(axis=(1, 2))[:, None, None]
+        assert np.max(np.abs(got - want) / size) < tolerance, f"scale {scale}"
+    angle = 0.7                                                   # exact: a rotation, a diagonal
+    rotation = batched_expm(np.array([[[0.0, -angle], [angle, 0.0]]]))[0]
+    np.testing.assert_allclose(rotation, [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(batched_expm(np.diag([1.5, -2.0, 0.1])[None])[0], np.diag(np.exp([1.5, -2.0, 0.1])),
+                               rtol=1e-15, atol=0)
+    assert np.array_equal(batched_expm(np.zeros((4, dim, dim))), np.broadcast_to(np.eye(dim), (4, dim, dim)))
+    assert batched_expm(np.zeros((0, dim, dim))).shape == (0, dim, dim)
+    with pytest.raises(ValueError, match="non-finite"):
+        batched_expm(np.full((1, dim, dim), np.nan))
