@@ -112,11 +112,3 @@ def test_zero_gain_is_bitwise_the_naive_controller():
         assert np.array_equal(a.arrivals.arrival_time, b.arrivals.arrival_time)
     assert np.array_equal(naive.shards[0].master.position, off.shards[0].master.position)
 
-
-def test_compensating_in_a_turbulent_flow_records_the_nearest_actions_in_3d():
-    engine = Engine({"run": {"seed": 3}, "flow": {"dimension": 3, "n": 16},
-                     "swimmers": {"num_swimmers": 60, "controller": "compensating", "reorientation_ratio": 1.0},
-                     "learning": {"update_rule": "all"}})
-    actions = np.concatenate([engine.step().state_changes.action for _ in range(60)])
-    assert actions.size > 20 and np.unique(actions).size > 1, (
-        "compensating directions differ from T̂: the recorded nearest actions must not all be T̂")

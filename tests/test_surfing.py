@@ -97,13 +97,16 @@ def test_zero_surfing_time_is_bitwise_the_naive_controller():
         "surfing with τ = 0 must be bitwise the naive controller")
 
 
-def test_surfing_in_a_turbulent_flow_records_the_nearest_actions():
-    engine = Engine({"run": {"seed": 3}, "flow": {"dimension": 2, "n": 16},
-                     "swimmers": {"num_swimmers": 60, "controller": "surfing", "surfing_time": 1.0},
-                     "learning": {"update_rule": "all"}})
-    actions = np.concatenate([engine.step().state_changes.action for _ in range(200)])
+@pytest.mark.parametrize("dim, swimmers, steps", [
+    (2, {"controller": "surfing", "surfing_time": 1.0}, 200),
+    (3, {"controller": "compensating", "reorientation_ratio": 1.0}, 60)])
+def test_a_continuous_controller_in_a_turbulent_flow_records_the_nearest_actions(dim, swimmers, steps):
+    """surfing and compensating steer by a continuous ô: each transition records its nearest action."""
+    engine = Engine({"run": {"seed": 3}, "flow": {"dimension": dim, "n": 16},
+                     "swimmers": {"num_swimmers": 60, **swimmers}, "learning": {"update_rule": "all"}})
+    actions = np.concatenate([engine.step().state_changes.action for _ in range(steps)])
     assert actions.size > 20 and np.unique(actions).size > 1, (
-        "surfing directions differ from T̂: the recorded nearest actions must not all be T̂")
+        f"{swimmers['controller']} directions differ from T̂: the recorded nearest actions must not all be T̂")
 
 
 def test_a_surfing_graph_equals_the_surfing_engine(run_built, ros_built, tmp_path):

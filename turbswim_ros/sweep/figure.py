@@ -39,6 +39,15 @@ def _finite(values: Sequence[float]) -> np.ndarray:
     return np.array([v if v is not None and math.isfinite(v) else np.nan for v in values], dtype=np.float64)
 
 
+def _finish(fig: Any, path: Path, title: str, fontsize: float = 11) -> None:
+    """Title, layout, and the PNG at ``path`` (its folder made)."""
+    if title:
+        fig.suptitle(title, fontsize=fontsize)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png")
+
+
 def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, path: str | Path, *,
                  title: str = "") -> Path:
     """Draw the figure (module docstring) into ``path`` (PNG) and return it."""
@@ -114,11 +123,7 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
             box.set_title(f"Ṽ_s = {inset['swim_speed_ratio']:g}, B̃ = {inset['reorientation_ratio']:g} "
                           f"(seeds {' '.join(map(str, inset['seeds']))})", fontsize=7)
             box.legend(fontsize=6, loc="upper right")
-        if title:
-            fig.suptitle(title, fontsize=11)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png")
+        _finish(fig, path, title)
     return path
 
 
@@ -153,11 +158,7 @@ def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, ti
             ax.set_xlabel(r"$t/\tau_\Omega$")
         axes[0].set_ylabel(r"$\langle T|t,\Delta=10\tau_\Omega\rangle/\tau_\Omega$")
         axes[0].legend(fontsize=7, loc="lower right")
-        if title:
-            fig.suptitle(title + " (grey: measurement window)", fontsize=10)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png")
+        _finish(fig, path, title + " (grey: measurement window)" if title else "", fontsize=10)
     return path
 
 
@@ -230,11 +231,7 @@ def evaluation_figure(rows: Sequence[Any], path: str | Path, *, title: str = "")
         ax_ratio.axhline(1.0, color="black", linewidth=0.8)
         ax_ratio.set_ylabel(r"$\langle T\rangle_{smart}/\langle T\rangle_{naive}$")
         ax_ratio.set_title("(b) against naive in the same flows (95 % t)", fontsize=9)
-        if title:
-            fig.suptitle(title, fontsize=11)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png")
+        _finish(fig, path, title)
     return path
 
 
