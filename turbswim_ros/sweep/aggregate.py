@@ -132,6 +132,17 @@ def _num(value: Any) -> float:
     return math.nan if value is None else float(value)
 
 
+def _controller_of(rows: Sequence[PointRow]) -> str:
+    """The smart swimmers' controller of a variant's points (their ``summary.json``)."""
+    for row in rows:
+        try:
+            summary = json.loads((Path(row.folder) / "summary.json").read_text(encoding="utf-8"))
+            return str(summary["controller"]["name"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return "adversarial_q"
+
+
 def read_point(folder: Path) -> PointRow | None:
     """The :class:`PointRow` of a completed point folder, or ``None`` if it is not completed."""
     marker_path = folder / MARKER
@@ -464,8 +475,10 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
             data = inset_data(rows, variant, *chosen)
             suffix = "" if len(variants) == 1 else f"_{variant}"
             path = out / f"figure{suffix}.png"
+            controller = _controller_of([r for r in rows if r.variant == variant])
             sweep_figure([g for g in groups if g.variant == variant], data, path,
-                         title=f"{title}" + ("" if variant == DEFAULT_VARIANT else f" — {variant}"))
+                         title=f"{title}" + ("" if variant == DEFAULT_VARIANT else f" — {variant}"),
+                         controller=controller)
             files[f"figure{suffix}"] = path
             curves = learning_data(rows, variant, *chosen)
             if curves:
@@ -474,7 +487,7 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
                 lpath = out / f"learning{suffix}.png"
                 learning_figure(curves, lpath, title=f"{title}" + ("" if variant == DEFAULT_VARIANT else
                                                                     f" — {variant}")
-                                + f": Ṽ_s = {chosen[0]:g}, B̃ = {chosen[1]:g}")
+                                + f": Ṽ_s = {chosen[0]:g}, B̃ = {chosen[1]:g}", controller=controller)
                 files[f"learning{suffix}"] = lpath
     from .evaluation import evaluation_groups, evaluation_markdown
 

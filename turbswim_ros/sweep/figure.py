@@ -1,7 +1,7 @@
 """The paper's figure of ⟨T⟩ against Ṽ_s (fig. "T_VS_Vs"), drawn from an aggregated sweep.
 
 Panel (a), as in the paper: ⟨T⟩/τ_Ω against Ṽ_s, one colour per B̃,
-adversarial Q-learning (smart) as solid lines with filled markers, the
+the smart swimmers (adversarial Q-learning, or the variant's controller) as solid lines with filled markers, the
 naive strategy as dotted lines with open markers. ⟨T⟩ is the Kaplan–Meier
 mean (trips in flight at the end censored) when every group has it, with
 the window mean (censored trips excluded) as thin faint lines beside it;
@@ -39,6 +39,11 @@ def _finite(values: Sequence[float]) -> np.ndarray:
     return np.array([v if v is not None and math.isfinite(v) else np.nan for v in values], dtype=np.float64)
 
 
+def smart_label(controller: str) -> str:
+    """The legend's name of the smart swimmers steered by ``controller``."""
+    return "adversarial Q (smart)" if controller == "adversarial_q" else f"{controller} (smart)"
+
+
 def _finish(fig: Any, path: Path, title: str, fontsize: float = 11) -> None:
     """Title, layout, and the PNG at ``path`` (its folder made)."""
     if title:
@@ -49,8 +54,9 @@ def _finish(fig: Any, path: Path, title: str, fontsize: float = 11) -> None:
 
 
 def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, path: str | Path, *,
-                 title: str = "") -> Path:
-    """Draw the figure (module docstring) into ``path`` (PNG) and return it."""
+                 title: str = "", controller: str = "adversarial_q") -> Path:
+    """Draw the figure (module docstring) into ``path`` (PNG) and return it; ``controller`` names
+    the smart swimmers' controller in the legend (a variant may steer them otherwise)."""
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -80,7 +86,7 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
                 if key:   # the window mean beside it, thin: how far censoring moved it
                     ax.plot(x, _finite([getattr(g, f"{name}_T") for g in rows]), style, color=colour,
                             marker=marker, markersize=3, markerfacecolor=face, lw=0.8, alpha=0.4, zorder=1)
-                label = f"B̃ = {b:g}, {'adversarial Q (smart)' if name == 'smart' else 'naive'}"
+                label = f"B̃ = {b:g}, {smart_label(controller) if name == 'smart' else 'naive'}"
                 ax.plot(x, mean, style, color=colour, marker=marker, markerfacecolor=face,
                         markeredgecolor=colour, label=label, zorder=3)
                 if np.any(np.isfinite(se)):
@@ -127,7 +133,8 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
     return path
 
 
-def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "") -> Path:
+def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, title: str = "",
+                    controller: str = "adversarial_q") -> Path:
     """⟨T|t,Δ⟩/τ_Ω over training time, one panel per seed: smart solid, naive dotted.
 
     The paper's fig. "Learning statistics" (a) for every seed of one point,
@@ -147,7 +154,7 @@ def learning_figure(curves: Sequence[Mapping[str, Any]], path: str | Path, *, ti
         FigureCanvasAgg(fig)
         axes = np.atleast_1d(fig.subplots(1, len(curves), sharey=True))
         for ax, c in zip(axes, curves):
-            ax.plot(c["t"], c["smart"], "-", color=SMART_COLOUR, label="smart (adversarial Q)")
+            ax.plot(c["t"], c["smart"], "-", color=SMART_COLOUR, label=smart_label(controller))
             ax.plot(c["t"], c["naive"], ":", color=NAIVE_COLOUR, label="naive")
             ax.axvspan(c["window_from"], c["t"][-1] if len(c["t"]) else c["window_from"], color="0.9", zorder=0)
             settled = c.get("settled")
@@ -221,7 +228,7 @@ def evaluation_figure(rows: Sequence[Any], path: str | Path, *, title: str = "")
                 err = np.where(np.isfinite(err), err, 0.0)
                 axis.errorbar(x + offset, mean, yerr=err, fmt="o", color=colour, capsize=3,
                               markerfacecolor="white" if variant == "naive" else colour, label=variant)
-        labels = [f"Ṽ_s={vs:g}\nB̃={b:g}" for vs, b in points]
+        labels = [f"$\\tilde V_s$ = {vs:g}\n$\\tilde B$ = {b:g}" for vs, b in points]
         for axis in (ax_t, ax_ratio):
             axis.set_xticks(x)
             axis.set_xticklabels(labels, fontsize=8)
