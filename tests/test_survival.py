@@ -198,3 +198,19 @@ def test_arrival_correlation_time_sees_bursts():
 def test_a_window_without_arrivals_gives_an_unbounded_rate_estimate_not_an_error():
     e = rate_based_mean(np.array([0.5]), np.array([0]), 4, 1.0, 2.0)
     assert math.isinf(e.value) and math.isinf(e.high) and e.count == 0
+
+
+def test_the_ratio_interval_drops_replicates_where_either_estimate_is_undefined():
+    """A tail-less naive draw gives ∞: smart/∞ = 0 must not pull the ratio's interval down to 0."""
+    from turbswim_ros.report.summary import ratio_interval
+
+    rng = np.random.default_rng(5)
+    smart, naive = rng.normal(30.0, 1.0, 1000), rng.normal(50.0, 1.5, 1000)
+    clean = ratio_interval(smart, naive, 0.6, 0.95, 7)["interval"]
+    assert 0.5 < clean[0] < 0.6 < clean[1] < 0.7
+    naive[:50] = np.inf                                  # 6 % undefined: dropped, the interval ≈ unchanged
+    smart[50:60] = np.nan
+    low, high = ratio_interval(smart, naive, 0.6, 0.95, 7)["interval"]
+    assert abs(low - clean[0]) < 0.01 and abs(high - clean[1]) < 0.01, (low, high, clean)
+    naive[:200] = np.inf                                 # 20 % undefined: no interval at all
+    assert all(math.isnan(v) for v in ratio_interval(smart, naive, 0.6, 0.95, 7)["interval"])

@@ -31,6 +31,7 @@ from turbswim_ros.sweep.aggregate import aggregate, group_points, read_point, se
 from turbswim_ros.sweep.grid import load_sweep, read_sweep_file
 from turbswim_ros.sweep.runner import (MARKER, SweepRunner, estimate_remaining, is_complete, prepare_point,
                                        run_point)
+from turbswim_ros.sweep.point import resummarize_point
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "config" / "sweep_tiny.yaml"
@@ -158,6 +159,12 @@ def test_one_point_with_one_seed_gives_identical_summaries(tmp_path):
     assert summaries[0][1] == summaries[1][1], "same seed, same point: the arrivals must be identical"
     assert summaries[0][0] == summaries[1][0], "same seed, same point: the summaries must be identical"
     assert summaries[0][0]["smart"]["arrivals"] > 0
+    (folder / "summary.json").write_text("{}")             # lost, or made by older report code
+    again = resummarize_point(folder)
+    again.pop("file")
+    assert json.loads(json.dumps(again)) == json.loads(json.dumps(summaries[1][0])), (
+        "a summary made again from the log must equal the point's own")
+    assert json.loads((folder / "summary.json").read_text())["smart"]["arrivals"] > 0
 
 
 def _hand_made_point(points: Path, seed: int, smart: float, smart_half: float, naive: float,

@@ -50,6 +50,13 @@ def test_sweep_evaluate_freezes_every_policy_is_resumable_and_tabulated(tmp_path
     (group,) = aggregate["evaluation"]
     assert group["ratio"] == pytest.approx(np.mean(ratios)) and group["training_seeds"] == "1 2"
     assert aggregate["files"]["evaluation_figure"].endswith("evaluation.png")
+    before = {p.name: json.loads((sweep.point_folder(p) / "summary.json").read_text())["estimators"]
+              for p in sweep.points}
+    assert main(["summarize", str(path)]) == 0                 # summaries again from the logs
+    assert "2 of 2 point(s) summarized again" in capsys.readouterr().err
+    for point in sweep.points:
+        got = json.loads((sweep.point_folder(point) / "summary.json").read_text())["estimators"]
+        assert got == before[point.name], f"{point.name}: the same log must give the same summary"
     assert (sweep.folder / "evaluation.png").stat().st_size > 10_000, "the frozen-evaluation figure"
 
 

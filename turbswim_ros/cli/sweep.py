@@ -5,6 +5,7 @@
     python -m turbswim_ros.cli.sweep run FILE --cluster slurm --queue short --walltime 02:00:00 --cores 16
     python -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml | runs/sweeps/quick [--out DIR]
     python -m turbswim_ros.cli.sweep list config/sweep_quick.yaml
+    python -m turbswim_ros.cli.sweep summarize config/sweep_quick.yaml     # summaries again from the logs
     python -m turbswim_ros.cli.sweep evaluate config/sweep_quick.yaml --seeds 101 102 103 [--duration 150]
     python -m turbswim_ros.cli.sweep compare runs/sweeps/quick /other/machine/runs/sweeps/quick [--out DIR]
 
@@ -17,7 +18,9 @@ ones are kept), shows points done, running, failed and the estimated time
 left, prints the Dask dashboard's address, and aggregates at the end.
 ``aggregate`` writes ``table.md``, ``table.csv``, ``points.csv``,
 ``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``).
-``list`` prints the points and whether each is done. ``evaluate`` runs each
+``list`` prints the points and whether each is done; ``summarize`` makes every
+completed point's summary again from its log with the current estimators (after
+a fix of the report code; nothing is rerun) and aggregates. ``evaluate`` runs each
 trained point's policy frozen on fresh seeds (:mod:`turbswim_ros.sweep.evaluation`;
 resumable) and writes ``evaluation_table.md``. ``compare`` checks two
 sweep folders point by point and per (Ṽ_s, B̃) with their intervals
@@ -86,6 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     cmp.add_argument("a", help="sweep folder or file A")
     cmp.add_argument("b", help="sweep folder or file B")
     cmp.add_argument("--out", default=None, help="write compare.md and compare.json here")
+    summ = commands.add_parser("summarize", help="every completed point's summary again from its log "
+                                                 "(current estimators), then the aggregate")
+    summ.add_argument("file", help="sweep YAML file")
     lst = commands.add_parser("list", help="the points of a sweep file and whether each is done")
     lst.add_argument("file")
     point = commands.add_parser("point", help="internal: run one prepared point folder (started by run)")
@@ -117,6 +123,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sweep = read_sweep_file(args.file)
         if args.command == "evaluate":
             return _evaluate(args, sweep)
+        if args.command == "summarize":
+            return _summarize(sweep, args.file)
         if args.command == "run":
             from ..sweep.cluster import ClusterSpec
 
@@ -163,6 +171,22 @@ def _evaluate(args: argparse.Namespace, sweep) -> int:
     made = aggregate(args.file)
     if "evaluation_md" in made.files:
         print(Path(made.files["evaluation_md"]).read_text(encoding="utf-8"))
+    return 0
+
+
+def _summarize(sweep, file: str) -> int:
+    """``summarize``: re-make the completed points' summaries from their logs, then aggregate."""
+    from ..sweep.aggregate import aggregate
+    from ..sweep.point import resummarize_point
+    from ..sweep.runner import is_complete
+
+    done = [p for p in sweep.points if is_complete(sweep.point_folder(p), sweep.point_meta(p)["config_hash"])]
+    for k, point in enumerate(done, 1):
+        resummarize_point(sweep.point_folder(point))
+        print(f"summarize: {k}/{len(done)} {point.name}", file=sys.stderr, flush=True)
+    made = aggregate(file)
+    print(f"sweep: {len(done)} of {len(sweep.points)} point(s) summarized again; aggregated into "
+          f"{made.files['table_md']}", file=sys.stderr)
     return 0
 
 

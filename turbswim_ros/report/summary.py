@@ -197,6 +197,18 @@ def estimator_summary(run: RunData, t_start: float, confidence: float = 0.95,
     return out
 
 
+def ratio_interval(smart: np.ndarray, naive: np.ndarray, value: float, confidence: float,
+                   n_blocks: int) -> dict[str, Any]:
+    """The block-bootstrap interval of smart/naive from paired replicates: a replicate counts only
+    where both estimates are finite (an empty or tail-less draw gives ∞ or NaN; smart/∞ = 0 would
+    otherwise drag the interval down to 0), and more than 10 % undefined gives no interval."""
+    both = np.isfinite(smart) & np.isfinite(naive)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratios = np.where(both, smart / np.where(both, naive, 1.0), np.nan)
+    r = survival.percentile_interval(ratios, value, confidence, n_blocks)
+    return {"interval": [r.low, r.high], "interval_method": r.method}
+
+
 def _ratio(smart: survival.Estimate | None, naive: survival.Estimate | None, reps: dict[str, np.ndarray],
            confidence: float, n_blocks: int) -> dict[str, Any] | None:
     """smart/naive with the block-bootstrap interval, or the delta method on independent log estimates."""
@@ -204,9 +216,7 @@ def _ratio(smart: survival.Estimate | None, naive: survival.Estimate | None, rep
         return None
     value = smart.value / naive.value
     if len(reps) == 2:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = survival.percentile_interval(reps["smart"] / reps["naive"], value, confidence, n_blocks)
-        return {"value": value, "interval": [r.low, r.high], "interval_method": r.method}
+        return {"value": value, **ratio_interval(reps["smart"], reps["naive"], value, confidence, n_blocks)}
     z = survival.normal_quantile(confidence)
     rel = [(e.high - e.low) / (2 * z * e.value) if e.value > 0 else math.nan for e in (smart, naive)]
     half = z * math.hypot(*rel)
@@ -453,5 +463,5 @@ def write_summary(summary: Mapping[str, Any], out: str | Path) -> tuple[Path, Pa
 
 
 __all__ = ["ESTIMATORS", "FLOW_KEYS", "control_map_summary", "estimator_columns", "estimator_markdown",
-           "estimator_summary", "flow_summary", "population_summary", "summarize", "summary_markdown",
-           "write_summary"]
+           "estimator_summary", "flow_summary", "population_summary", "ratio_interval", "summarize",
+           "summary_markdown", "write_summary"]

@@ -211,6 +211,21 @@ def finish_point(folder: Path, log_path: Path, meta: Mapping[str, Any], wall_s: 
     return marker
 
 
+def resummarize_point(folder: Path) -> dict[str, Any]:
+    """Make a completed point's ``summary.json``/``summary.md`` again from its MCAP log with the
+    current estimators (after a fix of the report code; the run is not redone, the marker is kept)."""
+    from ..report.rundata import load_run
+    from ..report.summary import summarize, write_summary
+
+    folder = Path(folder)
+    marker = json.loads((folder / MARKER).read_text(encoding="utf-8"))
+    meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
+    run = load_run(folder / marker["log"])
+    summary = summarize(run, steady_from=measurement_fraction(run, meta))
+    write_summary(summary, folder)
+    return summary
+
+
 WORKER_ENV = "TURBSWIM_SWEEP_WORKER"
 """Set by the sweep task: the Dask worker's address (recorded in the marker as ``worker``)."""
 
