@@ -15,8 +15,8 @@ the gradient sampled at the swimmer (:meth:`~.flow.Flow.sample_velocity_gradient
 The exponentials of all swimmers' ``τA`` are taken at once (:func:`batched_expm`:
 scaling and squaring with a degree-18 Taylor polynomial, batched matrix products,
 2D and 3D alike): ``scipy.linalg.expm`` on a stack of 2,000 small matrices
-costs ≈ 100 ms, most of a surfing iteration; this costs ≈ 1 ms and agrees with it
-to a few units in the last place.
+cost ≈ 280 ms on a busy 2-core machine, most of a surfing iteration; this costs
+13–19 ms there and agrees with it to ≈ 10⁻¹² of the largest entry.
 """
 
 from __future__ import annotations
