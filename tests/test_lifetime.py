@@ -93,3 +93,48 @@ def test_a_stop_flag_takes_the_launchers_death_once_and_a_persons_second_signal_
             stop.handler(signal.SIGINT, None)    # second Ctrl-C: deferred, not raised here
             finished.append(True)
     assert finished == [True], "a shielded block must run to its end before the second signal acts"
+
+
+LOST_NOTICE_CHILD = textwrap.dedent("""
+    import ctypes, signal, sys, time
+    from turbswim_ros.lifetime import PARENT_DEATH_SIGNAL, die_with_parent
+
+    calls = []
+    signal.pthread_sigmask(signal.SIG_BLOCK, {PARENT_DEATH_SIGNAL})   # a mask inherited from a launcher
+    assert die_with_parent(lambda: calls.append(time.monotonic()))
+    ctypes.CDLL(None).prctl(1, 0, 0, 0, 0)        # the kernel's notice lost: PR_SET_PDEATHSIG off
+    print("ready", flush=True)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not calls:
+        time.sleep(0.01)
+    with open(sys.argv[1], "w") as out:
+        out.write(f"{len(calls)} {signal.pthread_sigmask(signal.SIG_BLOCK, set()) & {PARENT_DEATH_SIGNAL}}")
+""")
+
+PLAIN_LAUNCHER = textwrap.dedent("""
+    import os, subprocess, sys
+    from turbswim_ros.lifetime import PARENT_ENV
+
+    child = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]],
+                             env=dict(os.environ, **{PARENT_ENV: str(os.getpid())}),
+                             stdout=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "ready"
+    os._exit(0)
+""")
+
+
+def test_the_launchers_death_is_noticed_without_the_kernels_notice_and_through_a_blocked_mask(tmp_path):
+    """A sweep point once ran on 40 s after its worker died: the notice no longer rests on the kernel."""
+    report = tmp_path / "report.txt"
+    started = time.monotonic()
+    launcher = subprocess.run([sys.executable, "-c", PLAIN_LAUNCHER, LOST_NOTICE_CHILD, str(report)],
+                              capture_output=True, text=True, timeout=60)
+    assert launcher.returncode == 0, launcher.stderr
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not report.exists():
+        time.sleep(0.05)
+    assert report.exists(), "the orphaned child never noticed its launcher's death"
+    time.sleep(0.1)
+    calls, blocked = report.read_text().split(maxsplit=1)
+    assert calls == "1" and blocked == "set()", (calls, blocked)
+    assert time.monotonic() - started < 20

@@ -33,14 +33,20 @@ import ctypes
 import os
 import signal
 import sys
+import time
 from typing import Any, Callable
 
-__all__ = ["EXIT_GUARD_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "die_with_parent", "guard_exit"]
+__all__ = ["EXIT_GUARD_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "WATCH_INTERVAL_S", "die_with_parent",
+           "guard_exit"]
 
 #: Environment variable by which a launcher tells the processes it starts its process id.
 PARENT_ENV = "TURBSWIM_PARENT_PID"
 #: Seconds an executable may take to exit once its work is done (then SIGALRM ends it).
 EXIT_GUARD_S = 30
+#: Seconds between two looks of the parent watch (:func:`die_with_parent`'s second way to the notice).
+WATCH_INTERVAL_S = 0.5
+#: Seconds the watch leaves the kernel's own notice to arrive before it sends one.
+WATCH_GRACE_S = 1.0
 #: The signal by which the kernel tells a child that its launcher died (one notice per launcher thread).
 PARENT_DEATH_SIGNAL = signal.SIGHUP
 _PR_SET_PDEATHSIG = 1
@@ -55,20 +61,26 @@ def die_with_parent(on_death: Callable[[], None]) -> bool:
     The variable is consumed (removed from this process's environment), so
     processes this one starts do not inherit a launcher that is not theirs.
     Returns whether the request was made. If the launcher is already gone
-    (this process was re-parented before asking), the notice comes at once.
+    (this process was re-parented before asking), the notice comes at once. The
+    signal is unblocked here, and a watch thread sends the notice itself should the
+    kernel's not come within :data:`WATCH_GRACE_S` of the re-parenting.
     """
+    import threading
+
     expected = os.environ.pop(PARENT_ENV, "")
     if not expected.isdigit() or not sys.platform.startswith("linux"):
         return False
-    noticed = False
+    noticed = threading.Event()
 
     def notice(signum: int, frame: Any) -> None:
-        nonlocal noticed
-        if not noticed:
-            noticed = True
+        if not noticed.is_set():
+            noticed.set()
             on_death()
 
     previous = signal.signal(PARENT_DEATH_SIGNAL, notice)
+    # A mask inherited from the launcher's thread (signals blocked there survive exec) would hold
+    # the notice pending forever.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {PARENT_DEATH_SIGNAL})
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(_PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0) != 0:
@@ -79,7 +91,27 @@ def die_with_parent(on_death: Callable[[], None]) -> bool:
         return False
     if os.getppid() != int(expected):
         os.kill(os.getpid(), PARENT_DEATH_SIGNAL)
+    _watch_parent(int(expected), noticed)
     return True
+
+
+def _watch_parent(expected: int, noticed: Any, interval: float = WATCH_INTERVAL_S,
+                  grace: float = WATCH_GRACE_S) -> None:
+    """A second way to the notice: a daemon thread that, once this process has been re-parented
+    away from ``expected`` (the launcher is gone) and no notice was taken within ``grace`` s,
+    sends :data:`PARENT_DEATH_SIGNAL` itself. The kernel's notice should come first; a sweep
+    point once ran on for 40 s after its worker had died, its notice never seen, so the notice
+    no longer rests on the kernel alone. ``noticed``: the :class:`threading.Event` the handler sets.
+    """
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == expected and not noticed.is_set():
+            time.sleep(interval)
+        if not noticed.wait(grace):
+            os.kill(os.getpid(), PARENT_DEATH_SIGNAL)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def guard_exit(seconds: int = EXIT_GUARD_S) -> None:

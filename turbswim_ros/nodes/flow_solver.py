@@ -148,8 +148,11 @@ class FlowSolver(GraphNode):
     def run(self) -> None:
         flow, policy = self.flow, self.policy
         missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
-        self.spin_until(lambda: len(self.requests) == self.num_shards,
-                        lambda: f"SampleRequest(step 0) from every shard (missing {missing()})")
+        # The shards ask only once they have built their swimmers and met the learner: wait while
+        # the missing ones are up (a shard started late, a slow start), not past one that is absent.
+        self.wait_for_start(lambda: len(self.requests) == self.num_shards,
+                            lambda: f"SampleRequest(step 0) from every shard (missing {missing()})",
+                            lambda: [topics.shard_node_name(k) for k in missing()])
         # Everything published from now on is volatile: be sure it has readers.
         self.wait_matched([(p, f"swimmer shard {k}") for k, p in enumerate(self.sample_publishers)]
                           + [(self.clock_publisher, "the learner"),

@@ -173,13 +173,16 @@ class GraphNode(Node):
         self.seconds["wait"] += waited
         return waited
 
-    def wait_for_start(self, ready: Callable[[], bool], what: str | Callable[[], str]) -> None:
-        """Like :meth:`spin_until`, for a run's first message, which comes only once the flow solver
-        has built its flow (a first run with ``run.flow_state: auto`` spins it up: minutes).
+    def wait_for_start(self, ready: Callable[[], bool], what: str | Callable[[], str],
+                       producers: Callable[[], Iterable[str]] = lambda: (FLOW_SOLVER_NODE,)) -> None:
+        """Like :meth:`spin_until`, for a run's first message, which comes only once its producers
+        have started (the flow solver builds its flow first: a first run with ``run.flow_state:
+        auto`` spins it up, minutes; a shard then builds its swimmers and meets the learner).
 
-        While a node named ``flow_solver`` is in the ROS graph the wait goes on, with a line every
-        ``graph.timeout_s``, up to ``graph.startup_timeout_s``; without one for ``graph.timeout_s``
-        it fails as :meth:`spin_until` does, naming what was missing.
+        While every node named by ``producers()`` (default: the flow solver; the flow solver's
+        own first wait names the shards still missing) is in the ROS graph the wait goes on,
+        with a line every ``graph.timeout_s``, up to ``graph.startup_timeout_s``; when one is
+        absent for ``graph.timeout_s`` it fails as :meth:`spin_until` does, naming what was missing.
         """
         start = time.monotonic()
         while True:
@@ -188,12 +191,14 @@ class GraphNode(Node):
                 return
             except WaitTimeout:                   # (a pin conflict or any other error: raised)
                 waited = time.monotonic() - start
-                if FLOW_SOLVER_NODE not in self.get_node_names() or waited >= self.startup_timeout_s:
+                names, expected = set(self.get_node_names()), list(producers())
+                if not expected or not names.issuperset(expected) or waited >= self.startup_timeout_s:
                     raise
                 text = what() if callable(what) else what
-                self.get_logger().info(f"still waiting for {text}: the flow solver is up (spinning up its "
-                                       f"flow?), {waited:.0f} s so far (graph.startup_timeout_s = "
-                                       f"{self.startup_timeout_s:g})")
+                who = ("the flow solver is up (spinning up its flow?)" if expected == [FLOW_SOLVER_NODE]
+                       else f"{', '.join(expected)} {'is' if len(expected) == 1 else 'are'} up (still starting?)")
+                self.get_logger().info(f"still waiting for {text}: {who}, {waited:.0f} s so far "
+                                       f"(graph.startup_timeout_s = {self.startup_timeout_s:g})")
 
     @contextmanager
     def timed(self, activity: str):
