@@ -61,17 +61,22 @@ LAUNCHER = textwrap.dedent("""
 """)
 
 
-def test_the_parent_death_notice_repeats_and_is_taken_once(tmp_path):
+def orphan_report(launcher: str, child: str, tmp_path) -> str:
+    """Run ``launcher`` (which starts ``child`` and exits); the orphaned child's report (bounded)."""
     report = tmp_path / "report.txt"
-    launcher = subprocess.run([sys.executable, "-c", LAUNCHER, CHILD, str(report)],
-                              capture_output=True, text=True, timeout=60)
-    assert launcher.returncode == 0, launcher.stderr
+    done = subprocess.run([sys.executable, "-c", launcher, child, str(report)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not report.exists():
         time.sleep(0.05)
-    assert report.exists(), "the orphaned child did not report"
+    assert report.exists(), "the orphaned child never reported (it did not notice its launcher's death)"
     time.sleep(0.1)
-    notices, calls = map(int, report.read_text().split())
+    return report.read_text()
+
+
+def test_the_parent_death_notice_repeats_and_is_taken_once(tmp_path):
+    notices, calls = map(int, orphan_report(LAUNCHER, CHILD, tmp_path).split())
     assert notices == 2, f"the kernel sent {notices} parent-death notices, expected 2 (thread, then process)"
     assert calls == 1, f"on_death ran {calls} times for one launcher's death"
 
@@ -125,16 +130,7 @@ PLAIN_LAUNCHER = textwrap.dedent("""
 
 def test_the_launchers_death_is_noticed_without_the_kernels_notice_and_through_a_blocked_mask(tmp_path):
     """A sweep point once ran on 40 s after its worker died: the notice no longer rests on the kernel."""
-    report = tmp_path / "report.txt"
     started = time.monotonic()
-    launcher = subprocess.run([sys.executable, "-c", PLAIN_LAUNCHER, LOST_NOTICE_CHILD, str(report)],
-                              capture_output=True, text=True, timeout=60)
-    assert launcher.returncode == 0, launcher.stderr
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not report.exists():
-        time.sleep(0.05)
-    assert report.exists(), "the orphaned child never noticed its launcher's death"
-    time.sleep(0.1)
-    calls, blocked = report.read_text().split(maxsplit=1)
+    calls, blocked = orphan_report(PLAIN_LAUNCHER, LOST_NOTICE_CHILD, tmp_path).split(maxsplit=1)
     assert calls == "1" and blocked == "set()", (calls, blocked)
     assert time.monotonic() - started < 20
