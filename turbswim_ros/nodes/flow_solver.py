@@ -60,7 +60,7 @@ class FlowSolver(GraphNode):
         self.require_name(topics.FLOW_SOLVER_NODE)
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
         run, graph = self.sections["run"], self.sections["graph"]
-        self.timeout_s = graph["timeout_s"]
+        self.timeout_s, self.startup_timeout_s = graph["timeout_s"], graph["startup_timeout_s"]
         self.max_steps = graph["max_steps"]
         self.policy = LoggingPolicy.from_sections(run, graph)
 
