@@ -139,7 +139,7 @@ def test_a_ros_controller_sending_one_action_is_learnt_and_logged_as_the_engine_
     from test_graph import BASE, assert_same_learning, extract, launch_command, write_config
     from turbswim_ros import topics
     from turbswim_ros.msg import ControlAction, ControlObservation
-    from turbswim_ros.nodes.graph_io import lockstep_qos
+    from turbswim_ros.nodes.graph_io import lockstep_qos, publish_when_matched
 
     config = write_config(tmp_path, sections={"swimmers": {"controller": "external"}},
                           graph={"max_steps": GRAPH_STEPS, "log_samples_interval": 0})
@@ -153,7 +153,7 @@ def test_a_ros_controller_sending_one_action_is_learnt_and_logged_as_the_engine_
     def answer(msg) -> None:
         reply = ControlAction(step=msg.step, shard_id=msg.shard_id, swimmer_id=msg.swimmer_id)
         reply.action = array.array("h", [T_PERP]) * len(msg.swimmer_id)
-        publisher.publish(reply)
+        publish_when_matched(publisher, reply)        # a first answer sent before the match is lost
 
     node.create_subscription(ControlObservation, topics.control_observation(0), answer, lockstep_qos())
     process = spawn_built(launch_command(config, tmp_path / "runs", "constant", "--shards", "1"))
@@ -294,7 +294,7 @@ def test_a_controller_that_falls_silent_is_given_up_for_naive_and_observed_compl
     from test_graph import BASE, launch_command, write_config
     from turbswim_ros import topics
     from turbswim_ros.msg import ControlAction, ControlObservation
-    from turbswim_ros.nodes.graph_io import lockstep_qos
+    from turbswim_ros.nodes.graph_io import lockstep_qos, publish_when_matched
 
     steps = ANSWERED + MAX_TIMEOUTS + 12
     config_file = write_config(tmp_path, sections=live_sections(observe_velocity_gradient=True),
@@ -310,9 +310,9 @@ def test_a_controller_that_falls_silent_is_given_up_for_naive_and_observed_compl
     def answer(msg) -> None:
         received[int(msg.step)] = msg
         if msg.step < ANSWERED:
-            publisher.publish(ControlAction(step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id,
-                                            control_direction=msg.target_direction,
-                                            action=array.array("h", [-1]) * len(msg.swimmer_id)))
+            publish_when_matched(publisher, ControlAction(
+                step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id, control_direction=msg.target_direction,
+                action=array.array("h", [-1]) * len(msg.swimmer_id)))
 
     node.create_subscription(ControlObservation, topics.control_observation(0), answer, lockstep_qos())
     process = spawn_built(launch_command(config_file, tmp_path / "runs", "fickle", "--shards", "1"))

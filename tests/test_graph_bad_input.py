@@ -305,6 +305,9 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
         if msg.step >= ANSWERED_STEPS:
             return                                            # the controller falls silent
         count = len(msg.swimmer_id)
+        deadline = time.monotonic() + 10                     # an answer before the match is lost
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
         if msg.step == 3:                                     # first a bad answer, then the good one
             bad = ControlAction(step=msg.step, shard_id=0)
             bad.swimmer_id = array.array("Q", [10**6] * count)

@@ -71,6 +71,24 @@ def q_qos() -> Any:
 
 
 # ---------------------------------------------------------------------------- filling
+def publish_when_matched(publisher: Any, msg: Any, timeout: float = 10.0, poll: float = 0.01) -> bool:
+    """Publish ``msg`` once ``publisher`` has matched a subscriber (bounded by ``timeout`` s).
+
+    Discovery is two-sided: a shard may already see this publisher (and send its
+    first observation) while this side has not yet matched the shard's reader, and a
+    reliable volatile sample written before that is never delivered. The match count
+    is kept by the middleware's own threads, so waiting here needs no spinning (a
+    controller may call it from its subscription callback). Returns whether it was matched.
+    """
+    import time as wallclock
+
+    deadline = wallclock.monotonic() + timeout
+    while publisher.get_subscription_count() < 1 and wallclock.monotonic() < deadline:
+        wallclock.sleep(poll)
+    publisher.publish(msg)
+    return publisher.get_subscription_count() >= 1
+
+
 def fill(msg: Any, record: Mapping[str, Any]) -> Any:
     """Copy a :mod:`turbswim_ros.io.records` dict into the rclpy message ``msg``; return ``msg``."""
     for key, value in record.items():

@@ -27,7 +27,7 @@ from std_msgs.msg import String
 
 from .. import topics
 from ..io.records import parameters_record
-from .graph_io import fill, latched_qos, lockstep_qos
+from .graph_io import fill, latched_qos, lockstep_qos, publish_when_matched
 from .ros_params import NUM_SHARDS, declare_node_parameter, declare_sections
 from .runner import GraphNode, StopFlag, node_main
 
@@ -69,7 +69,7 @@ class NaiveController(GraphNode):
             out.swimmer_id = msg.swimmer_id
             out.control_direction = msg.target_direction            # ô = T̂, the same bytes
             out.action = array.array("h", [-1]) * len(msg.swimmer_id)
-            publisher.publish(out)
+            publish_when_matched(publisher, out)         # its first answer must not be lost
             self.answered += 1
         return callback
 
