@@ -287,7 +287,7 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
     from rclpy.executors import SingleThreadedExecutor
 
     from turbswim_ros.msg import ControlAction, ControlObservation
-    from turbswim_ros.nodes.graph_io import lockstep_qos
+    from turbswim_ros.nodes.graph_io import lockstep_qos, publish_when_matched  # an answer before the match is lost
 
     interval = 10
     config = write_config(tmp_path, sections={"swimmers": {"controller": "external"}},
@@ -305,23 +305,20 @@ def test_silent_external_controller_times_out_to_the_naive_fallback(ros_built, r
         if msg.step >= ANSWERED_STEPS:
             return                                            # the controller falls silent
         count = len(msg.swimmer_id)
-        deadline = time.monotonic() + 10                     # an answer before the match is lost
-        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
-            time.sleep(0.01)
         if msg.step == 3:                                     # first a bad answer, then the good one
             bad = ControlAction(step=msg.step, shard_id=0)
             bad.swimmer_id = array.array("Q", [10**6] * count)
             bad.control_direction = msg.target_direction
             bad.action = array.array("h", [-1]) * count
-            publisher.publish(bad)
+            publish_when_matched(publisher, bad)
             skewed = ControlAction(step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id)
             skewed.control_direction = _doubles(np.full(2 * count, 2.0))
             skewed.action = array.array("h", [-1]) * count
-            publisher.publish(skewed)
+            publish_when_matched(publisher, skewed)
         good = ControlAction(step=msg.step, shard_id=0, swimmer_id=msg.swimmer_id)
         good.control_direction = msg.target_direction         # ô = T̂
         good.action = array.array("h", [-1]) * count
-        publisher.publish(good)
+        publish_when_matched(publisher, good)
 
     node.create_subscription(ControlObservation, topics.control_observation(0), answer, lockstep_qos())
     try:
