@@ -68,6 +68,8 @@ os.environ["ROS_DOMAIN_ID"] = os.environ["TURBSWIM_TEST_DOMAIN_ID"]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; conflicts with the discovery range
+# The nodes' ROS log files (and orphans' watchdog traces, turbswim_ros.lifetime) stay out of ~/.ros.
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="turbswim-test-ros-log-"))
 
 # `python -m pytest` puts the working directory first on sys.path, so the source
 # tree's `turbswim_ros` (without the generated `msg` module) shadows the built

@@ -48,8 +48,10 @@ def node_pid(launcher: subprocess.Popen, name: str) -> int:
     raise AssertionError(f"no process of node {name} among {[(p, command_line(p)) for p in pids]}")
 
 
-def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: float = 40.0) -> list[int]:
-    """SIGKILL ``launcher``, wait up to ``grace`` s for ``pids`` to end; return (and SIGKILL) those left."""
+def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: float = 40.0) -> list[str]:
+    """SIGKILL ``launcher``, wait up to ``grace`` s for ``pids`` to end; SIGKILL those left and
+    return them as ``pid (command line)``."""
+    names = {pid: command_line(pid)[:300] for pid in pids}
     launcher.kill()
     launcher.wait()
     deadline = time.monotonic() + grace
@@ -58,4 +60,11 @@ def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: 
     left = [pid for pid in pids if alive(pid)]
     for pid in left:
         os.kill(pid, signal.SIGKILL)
-    return left
+    return [f"{pid} ({names[pid]})" for pid in left]
+
+
+def orphan_traces(folder: Path) -> str:
+    """The tracebacks orphans' watchdogs left in the ROS log ``folder`` (``turbswim_ros.lifetime``): ''
+    if none (a file without one is an orphan killed by someone else before its watchdog acted)."""
+    texts = (path.read_text(errors="replace") for path in sorted(folder.glob("turbswim_orphan_*.txt")))
+    return "".join(text for text in texts if "Timeout (" in text)

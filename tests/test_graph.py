@@ -24,12 +24,13 @@ import json
 import signal
 import subprocess
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from processes import children, kill_and_list_survivors
+from processes import children, kill_and_list_survivors, orphan_traces
 
 from turbswim_ros import topics
 
@@ -397,19 +398,26 @@ def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_pa
     assert (folder / "learner_checkpoint.npz").is_file(), "the learner must checkpoint Q on SIGINT"
 
 
-def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_built, tmp_path):
+def test_nodes_stop_when_the_launcher_is_killed(spawn_built, run_built, ros_built, tmp_path, monkeypatch):
     """SIGKILL of launch_graph forwards nothing; the nodes must still stop, and the log stay readable.
 
-    Law: no orphan outlives its launcher (each node asks for SIGTERM on its
-    parent's death and stops at its next safe point).
+    Law: no orphan outlives its launcher (each node asks for a notice on its
+    parent's death and stops at its next safe point; one that cannot is ended
+    by its watchdog after lifetime.ORPHAN_EXIT_S, its tracebacks in the ROS log folder).
     """
+    logs = tmp_path / "ros_log"
+    monkeypatch.setenv("ROS_LOG_DIR", str(logs))
     config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20, "timeout_s": 600.0})
     process = spawn_built(launch_command(config, tmp_path / "runs", "orphaned", "--shards", "2"))
     wait_for_lockstep(process)
     nodes = children(process.pid)
     assert len(nodes) == 4, f"expected flow solver, learner and 2 swimmer processes, found {nodes}"
     left = kill_and_list_survivors(process, nodes)
-    assert not left, f"node processes {left} outlived their killed launcher by 40 s (graph.timeout_s = 600)"
+    traces = orphan_traces(logs) if logs.is_dir() else ""
+    assert not left, (f"node processes {left} outlived their killed launcher by 40 s (graph.timeout_s = 600)"
+                      f"\n{traces}")
+    if traces:                                   # ended by the watchdog, not on their own: say where
+        warnings.warn(f"an orphaned node was ended by its watchdog:\n{traces}")
     got, info = extract(run_built, tmp_path, tmp_path / "runs" / "orphaned")
     assert info["counts"].get(topics.STATE_CHANGES, 0) >= 2 * 40, (
         "the orphaned learner must have closed its log with the iterations it recorded")

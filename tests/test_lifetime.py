@@ -10,6 +10,7 @@ started from a thread that exits first, then the launcher exits.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -134,3 +135,79 @@ def test_the_launchers_death_is_noticed_without_the_kernels_notice_and_through_a
     calls, blocked = orphan_report(PLAIN_LAUNCHER, LOST_NOTICE_CHILD, tmp_path).split(maxsplit=1)
     assert calls == "1" and blocked == "set()", (calls, blocked)
     assert time.monotonic() - started < 20
+
+
+STUCK_CHILD = textwrap.dedent("""
+    import sys, threading
+    from turbswim_ros import lifetime
+
+    lifetime.ORPHAN_EXIT_S = float(sys.argv[2])
+    assert lifetime.die_with_parent(lambda: None)     # the notice is taken, the process never stops
+    print("ready", flush=True)
+    def stuck_in_teardown():
+        lock = threading.Lock()
+        lock.acquire()
+        lock.acquire()                                # waits forever (as a DDS destructor once did)
+    stuck_in_teardown()
+""")
+
+ENDING_CHILD = textwrap.dedent("""
+    import sys, time
+    from turbswim_ros import lifetime
+
+    lifetime.ORPHAN_EXIT_S = float(sys.argv[2])
+    stopped = []
+    assert lifetime.die_with_parent(lambda: stopped.append(True))
+    print("ready", flush=True)
+    while not stopped:
+        time.sleep(0.01)
+    time.sleep(0.2)                                   # closes its files, then ends on its own
+""")
+
+WAITING_LAUNCHER = textwrap.dedent("""
+    import os, subprocess, sys
+    from turbswim_ros.lifetime import PARENT_ENV
+
+    child = subprocess.Popen([sys.executable, "-c", sys.argv[1], "-", sys.argv[2]],
+                             env=dict(os.environ, **{PARENT_ENV: str(os.getpid())}),
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert child.stdout.readline().strip() == "ready"    # (its stderr off ours: run() returns now)
+    print(child.pid, flush=True)
+    os._exit(0)
+""")
+
+
+def orphan_end(child: str, tmp_path, grace_s: float, monkeypatch) -> tuple[int, float, list]:
+    """Orphan ``child`` (its launcher exits once it is ready); its pid, seconds until it was gone
+    (inf if not within ``grace_s + 15``) and the trace files left in the ROS log folder."""
+    from processes import alive
+
+    logs = tmp_path / "ros_log"
+    monkeypatch.setenv("ROS_LOG_DIR", str(logs))
+    done = subprocess.run([sys.executable, "-c", WAITING_LAUNCHER, child, str(grace_s)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    pid, started = int(done.stdout.split()[0]), time.monotonic()
+    while alive(pid) and time.monotonic() - started < grace_s + 15:
+        time.sleep(0.05)
+    gone = time.monotonic() - started if not alive(pid) else float("inf")
+    if gone == float("inf"):
+        os.kill(pid, signal.SIGKILL)
+    return pid, gone, sorted(logs.glob("turbswim_orphan_*.txt")) if logs.is_dir() else []
+
+
+def test_an_orphan_stuck_after_its_notice_is_ended_and_says_where_it_was(tmp_path, monkeypatch):
+    """Law: an orphan never lingers past ORPHAN_EXIT_S, wherever it hangs (a CI run once left one
+    node of a SIGKILLed graph alive for 40 s); the watchdog's file names the stuck frame."""
+    pid, gone, traces = orphan_end(STUCK_CHILD, tmp_path, 2.0, monkeypatch)
+    assert gone < 2.0 + 10, "the stuck orphan was not ended by its watchdog"
+    assert gone >= 2.0 - 0.5, f"the watchdog ended the orphan after {gone:.1f} s, before its 2 s"
+    assert [t.name for t in traces] == [f"turbswim_orphan_{pid}.txt"], traces
+    text = traces[0].read_text()
+    assert "its launcher died" in text and "Timeout (" in text and "stuck_in_teardown" in text, text
+
+
+def test_an_orphan_that_ends_on_its_own_leaves_no_trace(tmp_path, monkeypatch):
+    pid, gone, traces = orphan_end(ENDING_CHILD, tmp_path, 20.0, monkeypatch)
+    assert gone < 10, f"the orphan took {gone:.1f} s to end after its notice"
+    assert traces == [], f"an orphan that ended on its own left {[t.read_text() for t in traces]}"

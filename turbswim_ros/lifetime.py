@@ -22,27 +22,41 @@ the learner while it finished its MCAP file, and the log lost its footer
 child's action once and ignores the repeats; SIGINT and SIGTERM keep their
 meaning (a second one from a person escalates).
 
-:func:`guard_exit` is for executables whose work is done: the teardown of
+:func:`guard_exit` is for executables whose files are closed: the teardown of
 rclpy and DDS runs in C++, where Python's signal handlers never run (an
-orphaned swimmer once spun there for minutes with its SIGTERM ignored).
+orphaned swimmer once spun there for minutes with its SIGTERM ignored; DDS
+participants are known to hang now and then in their destruction).
+
+An orphan's whole way out is bounded too: from the notice it has
+:data:`ORPHAN_EXIT_S` to end on its own (a node stops at its next safe point
+and closes its files in well under a second); past that a watchdog thread of
+the interpreter (``faulthandler``, which needs neither the main thread nor the
+GIL) writes every thread's traceback to :func:`orphan_trace_path` and ends the
+process with status 1. A CI run once left one node of a SIGKILLed graph alive
+for over 40 s; wherever it hung, it can no longer linger, and the file says
+where it was.
 """
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
 import time
 from typing import Any, Callable
 
-__all__ = ["EXIT_GUARD_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "WATCH_INTERVAL_S", "die_with_parent",
-           "guard_exit"]
+__all__ = ["EXIT_GUARD_S", "ORPHAN_EXIT_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "WATCH_INTERVAL_S",
+           "die_with_parent", "guard_exit", "orphan_trace_path", "release_orphan_watchdog"]
 
 #: Environment variable by which a launcher tells the processes it starts its process id.
 PARENT_ENV = "TURBSWIM_PARENT_PID"
 #: Seconds an executable may take to exit once its work is done (then SIGALRM ends it).
 EXIT_GUARD_S = 30
+#: Seconds an orphan has, from its launcher's death, to end on its own (then a watchdog ends it, status 1).
+ORPHAN_EXIT_S = 25
 #: Seconds between two looks of the parent watch (:func:`die_with_parent`'s second way to the notice).
 WATCH_INTERVAL_S = 0.5
 #: Seconds the watch leaves the kernel's own notice to arrive before it sends one.
@@ -75,6 +89,7 @@ def die_with_parent(on_death: Callable[[], None]) -> bool:
     def notice(signum: int, frame: Any) -> None:
         if not noticed.is_set():
             noticed.set()
+            _arm_orphan_watchdog()
             on_death()
 
     previous = signal.signal(PARENT_DEATH_SIGNAL, notice)
@@ -114,10 +129,61 @@ def _watch_parent(expected: int, noticed: Any, interval: float = WATCH_INTERVAL_
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def orphan_trace_path(pid: int | None = None) -> str:
+    """Where an orphan that could not stop within :data:`ORPHAN_EXIT_S` leaves its threads' tracebacks:
+    ``turbswim_orphan_<pid>.txt`` in the ROS log folder (``$ROS_LOG_DIR``, else ``$ROS_HOME/log``,
+    else ``~/.ros/log``), the place a ROS user looks for what a node left behind."""
+    folder = os.environ.get("ROS_LOG_DIR") or os.path.join(
+        os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros"), "log")
+    return os.path.join(folder, f"turbswim_orphan_{os.getpid() if pid is None else pid}.txt")
+
+
+_orphan_trace: Any = None        # the open trace file while the orphan watchdog is armed
+
+
+def _arm_orphan_watchdog(seconds: float | None = None) -> None:
+    """From the parent-death notice: dump every thread's traceback and ``_exit(1)`` after ``seconds``
+    (default :data:`ORPHAN_EXIT_S`)."""
+    global _orphan_trace
+    if _orphan_trace is not None:
+        return
+    seconds = ORPHAN_EXIT_S if seconds is None else seconds
+    path = orphan_trace_path()
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        _orphan_trace = open(path, "w", encoding="utf-8")
+        _orphan_trace.write(f"pid {os.getpid()} ({' '.join(sys.argv)[:500]}): its launcher died at "
+                            f"{time.strftime('%Y-%m-%d %H:%M:%S')}; tracebacks below (if any) say where "
+                            f"it was when its watchdog ended it, {seconds:g} s later\n")
+        _orphan_trace.flush()
+    except OSError:
+        _orphan_trace = sys.__stderr__          # no log folder: the tracebacks go to stderr (maybe lost)
+    faulthandler.dump_traceback_later(seconds, exit=True, file=_orphan_trace)
+    atexit.register(release_orphan_watchdog)    # an interpreter that ends on its own leaves no file
+
+
+def release_orphan_watchdog() -> None:
+    """The process ends now on its own: cancel the orphan watchdog and remove its unused trace file
+    (called at the interpreter's exit; call it before an ``os._exit``)."""
+    global _orphan_trace
+    if _orphan_trace is None:
+        return
+    faulthandler.cancel_dump_traceback_later()
+    if _orphan_trace is not sys.__stderr__:
+        _orphan_trace.close()
+        try:
+            os.unlink(_orphan_trace.name)
+        except OSError:
+            pass
+    _orphan_trace = None
+
+
 def guard_exit(seconds: int = EXIT_GUARD_S) -> None:
     """From now on SIGINT/SIGTERM/SIGHUP end the process at once, and SIGALRM ends it after ``seconds``.
 
-    For executables only, after their work is done and their files are closed.
+    For executables only, once their files are closed: what remains (rclpy's and
+    DDS's teardown) may hang in C++, where no Python handler runs. An orphan's
+    watchdog (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside the alarm.
     """
     for signum in (signal.SIGINT, signal.SIGTERM, PARENT_DEATH_SIGNAL, signal.SIGALRM):
         signal.signal(signum, signal.SIG_DFL)

@@ -50,7 +50,7 @@ from ..core.iteration import ProtocolError
 from ..core.params import ParameterError
 from ..core.run_file import qualified
 from ..io.cdr import MessageEncoder
-from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit
+from ..lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard_exit, release_orphan_watchdog
 from ..topics import FLOW_SOLVER_NODE, shard_node_name
 from .graph_io import Rejected
 from .input_checks import Rejections
@@ -419,7 +419,6 @@ def node_main(program: str, doc: str, factory: Callable[[StopFlag], Any],
                "parameters and protocol: docs/protocol.md")
     parser.parse_args(remove_ros_args(argv)[1:])
     status = run_node(program, factory, argv)
-    guard_exit()
     # Every file is closed and rclpy is shut down: leave without the interpreter's teardown, whose
     # C++ destructors (rclpy, Fast DDS) once crashed a node that had exited cleanly (status -11
     # after a start-up error had been printed), turning exit 2 into a segfault.
@@ -470,7 +469,8 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
 
     ``ParameterError`` at start-up gives status 2 with the parameter's name and
     range on stderr; :class:`GraphError` status 1; a signal stops the node
-    cleanly (status 0). ``close()`` always runs.
+    cleanly (status 0). ``close()`` always runs; once it has, the teardown of the node and of
+    rclpy is bounded by :func:`~turbswim_ros.lifetime.guard_exit` (it can hang in DDS).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -506,11 +506,14 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
             except Exception:
                 traceback.print_exc()
                 status = status or EXIT_ERROR
+        guard_exit()                                    # files closed: what is left must not hang
+        if node is not None:
             try:
                 node.destroy_node()
             except Exception:
                 pass
         rclpy.try_shutdown()
+    release_orphan_watchdog()                           # ended on its own (node_main skips atexit)
     return status
 
 
