@@ -1,11 +1,14 @@
 """Benchmark: milliseconds per 2D DNS step at 256² against the FFT lower bound.
 
 The bound is the time of the real FFTs one integrating-factor RK3 step needs
-(5 per stage — 4 inverse for u, v, ∂xω, ∂yω and 1 forward — times 3
-stages), timed with the same planned transforms in the same run. Both are
-medians over ``--repeats`` blocks, measured alternately so that load from
-other processes affects both alike. Ends with ``ratio: <step / bound>``
-(target ≤ 2).
+(5 per stage — 3 inverse for u, v, ω and 2 forward for the flux u ω, v ω —
+times 3 stages), timed with planned full transforms in the same run. The
+solver itself uses truncated transforms (``RealFFT(truncated=True)``: the
+pencils the 2/3 rule empties are skipped); their time is printed too, so the
+step's own non-FFT overhead is visible. All are medians over ``--repeats``
+blocks, measured alternately so that load from other processes affects them
+alike. Ends with ``ratio: <step / bound>``
+(target ≤ 1.5, issue #14).
 
     python bench/flow2d.py [--n 256] [--threads 1] [--repeats 7] [--steps 40]
 """
@@ -45,24 +48,30 @@ def main(argv: list[str] | None = None) -> float:
 
     flow = Flow({"dimension": 2, "n": args.n, "threads": args.threads})
     fft = RealFFT(args.n, 2, batch=1, threads=args.threads)
+    truncated = RealFFT(args.n, 2, batch=1, threads=args.threads, truncated=True)
     fft.physical[...] = flow.velocity()[0]
     fft.forward()
     for _ in range(5):  # warm-up: numba kernels, FFTW plans, caches
         flow.step()
-    fft_bound(fft, 12, 3, 5)
+    fft_bound(fft, 9, 6, 5)
+    fft_bound(truncated, 9, 6, 5)
     dt = flow.cfl_dt()
-    steps, bounds = [], []
+    steps, bounds, truncated_bounds = [], [], []
     for _ in range(args.repeats):
         start = time.perf_counter()
         for _ in range(args.steps):
             flow.step(dt)
         steps.append((time.perf_counter() - start) / args.steps)
-        bounds.append(fft_bound(fft, 12, 3, args.steps))
+        bounds.append(fft_bound(fft, 9, 6, args.steps))
+        truncated_bounds.append(fft_bound(truncated, 9, 6, args.steps))
     step_ms, bound_ms = 1e3 * statistics.median(steps), 1e3 * statistics.median(bounds)
+    truncated_ms = 1e3 * statistics.median(truncated_bounds)
     stage_ms = step_ms / 3
     print(f"2D DNS {args.n}², integrating-factor RK3, threads={args.threads}, dt={dt:.3g}")
     print(f"step (median of {args.repeats} x {args.steps}): {step_ms:.3f} ms  ({stage_ms:.3f} ms per stage)")
-    print(f"FFT lower bound (15 real FFTs, same plans): {bound_ms:.3f} ms")
+    print(f"FFT lower bound (15 real FFTs, full plans): {bound_ms:.3f} ms")
+    print(f"the same 15 truncated (the solver's plans): {truncated_ms:.3f} ms, "
+          f"step/truncated {step_ms / truncated_ms:.3f}")
     ratio = step_ms / bound_ms
     print(f"ratio: {ratio:.3f}")
     return ratio

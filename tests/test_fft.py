@@ -34,6 +34,35 @@ def test_transforms_follow_numpy_rfftn_conventions(n, dim, batch):
         "backward transform must invert forward up to the factor n^dim"
 
 
+@pytest.mark.parametrize("n,dim", [(16, 2), (18, 2), (256, 2), (12, 3), (32, 3)])
+def test_truncated_transforms_are_exact_on_dealiased_fields(n, dim):
+    """Law: pruning the pencils the 2/3 rule empties changes nothing but rounding — backward of a
+    dealiased spectrum, and forward on the kept modes, equal numpy's full transforms; and a
+    mode just outside the kept band is indeed dropped (so the test sees the pruning)."""
+    from turbswim_ros.core.fft import kept_index
+    from turbswim_ros.core.grid import SpectralGrid
+
+    grid, rng, batch = SpectralGrid(n, dim), np.random.default_rng(3), 2
+    axes = tuple(range(1, dim + 1))
+    data = rng.standard_normal((batch,) + (n,) * dim)
+    dealiased = np.fft.rfftn(data, axes=axes) * grid.kept
+    fft = RealFFT(n, dim, batch=batch, truncated=True)
+    fft.spectral[...] = dealiased
+    expected = np.fft.irfftn(dealiased, s=(n,) * dim, axes=axes) * n**dim
+    assert np.abs(fft.backward() - expected).max() <= 1e-13 * np.abs(expected).max()
+    fft.physical[...] = data
+    full = np.fft.rfftn(data, axes=axes)
+    error = np.abs((fft.forward() - full) * grid.kept).max()
+    assert error <= 1e-13 * np.abs(full).max(), "forward must be exact on every kept mode"
+    assert kept_index(n) == max(k for k in range(n) if 3 * k < n)
+    beyond = np.zeros_like(dealiased)
+    beyond[(0,) + (1,) * (dim - 1) + (kept_index(n) + 1,)] = 1.0      # the first last-axis mode cut
+    fft.spectral[...] = beyond
+    plane_wave = np.fft.irfftn(beyond, s=(n,) * dim, axes=axes) * n**dim
+    assert np.abs(fft.backward() - plane_wave).max() > 0.5, (
+        "outside the kept band the first-axis transform must be skipped (this test would not see it)")
+
+
 def test_buffers_are_aligned_and_reused():
     fft = RealFFT(32, 2, batch=2)
     physical, spectral = fft.physical, fft.spectral

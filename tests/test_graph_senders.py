@@ -179,7 +179,9 @@ def test_nodes_started_by_hand_wait_while_the_flow_solver_spins_up(ros_built, sp
     for name, process in processes.items():
         out, err = process.communicate(timeout=300)
         outputs[name] = out + err
-        assert process.returncode == 0, f"{name} exited {process.returncode}:\n{outputs[name][-3000:]}"
+    failed = [name for name, process in processes.items() if process.returncode != 0]
+    assert not failed, "\n".join(f"{name} exited {processes[name].returncode}:\n{outputs[name][-2500:]}"
+                                  for name in processes)
     for name in ("swimmer_0", "learner"):
         assert "still waiting for" in outputs[name] and "the flow solver is up" in outputs[name], (
             f"{name} must say why it waits past graph.timeout_s:\n{outputs[name][-2000:]}")

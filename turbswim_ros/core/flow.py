@@ -46,6 +46,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .diagnostics import RunningAverage, energy, flow_statistics, spectrum
+from .fft import spectral_zeros
 from .grid import BOX_LENGTH, SpectralGrid
 from .params import Parameter, ParameterError, resolve
 from .time_stepping import SCHEMES, Equation
@@ -198,7 +199,7 @@ class Flow:
         name = values["scheme"] if values["scheme"] != "auto" else self.equation.DEFAULT_SCHEME
         self.scheme_name = name
         self.scheme = SCHEMES[name](self.equation)
-        self.state_hat = np.zeros(self.equation.state_shape, dtype=complex)
+        self.state_hat = spectral_zeros(self.equation.state_shape, self.dim)
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
@@ -279,7 +280,7 @@ class Flow:
                     self.state_hat, self.equation.vorticity_from_fields(self.sampling_fields()))
             else:
                 if self._gradient_fft is None:
-                    self._gradient_fft = RealFFT(self.n, d, batch=d * d)
+                    self._gradient_fft = RealFFT(self.n, d, batch=d * d, truncated=True)
                 fft, u_hat = self._gradient_fft, self.velocity_hat()
                 for i in range(d):
                     for j in range(d):
@@ -460,7 +461,7 @@ class Flow:
                 values[key] = saved.get(key, values[key])
             flow = cls.__new__(cls)
             flow._build(values)
-            flow.state_hat[...] = data["state_hat"]
+            flow.state_hat[...] = data["state_hat"] * flow.grid.dealias   # the schemes keep it dealiased
             flow.time = float(data["time"])
             flow.step_index = int(data["step_index"])
             flow.last_dt = float(data["last_dt"])

@@ -8,12 +8,16 @@ stiff part is diagonal, ``L = −(ν k² + α)``, and handled exactly by the tim
 scheme; :meth:`Vorticity2D.explicit_terms` returns the explicit terms
 ``−(u·∇ω)`` (2/3-dealiased) ``+ F_ω``.
 
-One evaluation costs five real FFTs: four inverse (u, v, ∂xω, ∂yω, one
-batched plan) and one forward (u ∂xω + v ∂yω). The evaluation at the start
-of a step uses a five-field plan ``u, v, ω, ∂xω, ∂yω`` instead, whose first
-three fields are exactly the stacked sampling fields the swimmers need
+The advection is taken in flux form, ``u·∇ω = ∇·(u ω)`` (exact for the
+solenoidal, dealiased u: the 2/3 rule makes the grid products alias-free on
+the kept modes, so both forms give the same truncated term up to rounding).
+One evaluation then costs five real FFTs: three inverse (u, v, ω, one
+batched plan) and two forward (u ω, v ω) — and the three inverse fields are
+exactly the stacked sampling fields the swimmers need
 (:meth:`Vorticity2D.explicit_terms_and_fields` returns them with the
-explicit terms), so handing them out costs one FFT per step instead of three.
+explicit terms), so handing them out costs no FFT at all. (The advective
+form needs four inverse fields u, v, ∂xω, ∂yω plus ω for the swimmers at the
+start of each step: 16 transforms a step against 15.)
 """
 
 from __future__ import annotations
@@ -32,10 +36,9 @@ __all__ = ["Vorticity2D"]
 
 
 @numba.njit(cache=True)
-def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out, with_vorticity):
-    """out ← scale · [u, v, (ω,) ∂xω, ∂yω] in spectral space, from ω̂."""
+def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out):
+    """out ← scale · [u, v, ω] in spectral space, from ω̂ (u = ∂y ψ, v = −∂x ψ, ψ̂ = ω̂/k²)."""
     n, m = w_hat.shape
-    o = 3 if with_vorticity else 2
     for i in range(n):
         a = kx[i]
         for j in range(m):
@@ -44,10 +47,7 @@ def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out, with_vorticity):
             p = w * inv_k2[i, j]
             out[0, i, j] = complex(-b * p.imag, b * p.real)        # i ky ψ
             out[1, i, j] = complex(a * p.imag, -a * p.real)        # −i kx ψ
-            if with_vorticity:
-                out[2, i, j] = w
-            out[o, i, j] = complex(-a * w.imag, a * w.real)        # i kx ω
-            out[o + 1, i, j] = complex(-b * w.imag, b * w.real)    # i ky ω
+            out[2, i, j] = w
 
 
 @numba.njit(cache=True)
@@ -64,22 +64,27 @@ def _shear_spectra(w_hat, kx, ky, inv_k2, scale, out):
 
 
 @numba.njit(cache=True)
-def _advection(fields, o, out):
-    """out ← u ∂xω + v ∂yω (physical), ∂ω stored at fields[o], fields[o + 1]."""
-    n0, n1 = out.shape
+def _fluxes(fields, out):
+    """out ← [u ω, v ω] (physical): the vorticity flux, whose divergence is u·∇ω (∇·u = 0)."""
+    n0, n1 = out.shape[1], out.shape[2]
     for i in range(n0):
         for j in range(n1):
-            out[i, j] = fields[0, i, j] * fields[o, i, j] + fields[1, i, j] * fields[o + 1, i, j]
+            w = fields[2, i, j]
+            out[0, i, j] = fields[0, i, j] * w
+            out[1, i, j] = fields[1, i, j] * w
 
 
 @numba.njit(cache=True)
-def _tendency(product_hat, keep_x, keep_y, forcing_hat, with_forcing, out):
-    """out ← −P(u·∇ω) (2/3 rule, zero mean) + F_ω."""
+def _tendency(flux_hat, kx, ky, keep_x, keep_y, forcing_hat, with_forcing, out):
+    """out ← −P[i kx (uω)^ + i ky (vω)^] (2/3 rule, zero mean) + F_ω."""
     n, m = out.shape
     for i in range(n):
+        a = kx[i]
         for j in range(m):
             if keep_x[i] and keep_y[j]:
-                v = -product_hat[i, j]
+                b = ky[j]
+                fx, fy = flux_hat[0, i, j], flux_hat[1, i, j]
+                v = complex(a * fx.imag + b * fy.imag, -(a * fx.real + b * fy.real))   # −i(kx fx + ky fy)
                 if with_forcing:
                     v += forcing_hat[i, j]
                 out[i, j] = v
@@ -123,9 +128,11 @@ class Vorticity2D:
         self._inv_k2 = np.ascontiguousarray(grid.inv_k2)
         self._scale = 1.0 / grid.normalisation
         n = grid.n
-        self._stage_fft = RealFFT(n, 2, batch=4, threads=threads)
-        self._start_fft = RealFFT(n, 2, batch=5, threads=threads)
-        self._product_fft = RealFFT(n, 2, batch=1, threads=threads)
+        # u, v, ω: the start of a step's (the sampling fields, kept until the next step) and the stages'
+        # (truncated transforms: every field here is 2/3-dealiased, or dealiased right after)
+        self._start_fft = RealFFT(n, 2, batch=3, threads=threads, truncated=True)
+        self._stage_fft = RealFFT(n, 2, batch=3, threads=threads, truncated=True)
+        self._flux_fft = RealFFT(n, 2, batch=2, threads=threads, truncated=True)     # u ω, v ω
         self._no_forcing = np.zeros((1, 1), dtype=complex)
         self._gradient_fft: RealFFT | None = None       # planned on first use (velocity_gradient)
 
@@ -154,32 +161,30 @@ class Vorticity2D:
         return cls(grid, values["nu"], values["alpha"], forcing, values["threads"])
 
     # ----------------------------------------------------------- explicit terms
-    def _finish(self, fields: np.ndarray, o: int, out: np.ndarray) -> np.ndarray:
-        _advection(fields, o, self._product_fft.physical[0])
-        self._product_fft.forward()
-        forcing = self.forcing
-        _tendency(self._product_fft.spectral[0], self._keep_x, self._keep_y,
-                  forcing.vorticity_hat if forcing is not None else self._no_forcing,
-                  forcing is not None, out)
+    def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+        """``out ← −∇·(u ω)`` (dealiased) ``+ F_ω`` at ``state_hat``; ``t`` unused (F_ω is step-constant)."""
+        self._evaluate(self._stage_fft, state_hat, out)
         return out
 
-    def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
-        """``out ← −(u·∇ω)`` (dealiased) ``+ F_ω`` at ``state_hat``; ``t`` unused (F_ω is step-constant)."""
-        fft = self._stage_fft
-        _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral, False)
-        fft.backward()
-        return self._finish(fft.physical, 2, out)
-
     def explicit_terms_and_fields(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out ← N(state_hat)``; returns physical ``[u, v, ω]`` (a view of a buffer, valid until the next call).
+        """``out ← N(state_hat)``; returns physical ``[u, v, ω]`` (a view of a buffer of its own, valid
+        until the next call: the stages' :meth:`explicit_terms` leave it alone).
 
-        One five-field inverse transform ``u, v, ω, ∂xω, ∂yω`` serves both.
+        The three inverse transforms that the flux needs are the sampling fields.
         """
-        fft = self._start_fft
-        _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral, True)
-        fft.backward()
-        self._finish(fft.physical, 3, out)
-        return fft.physical[:3]
+        return self._evaluate(self._start_fft, state_hat, out)
+
+    def _evaluate(self, fft: RealFFT, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
+        flux = self._flux_fft
+        _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral)
+        fields = fft.backward()
+        _fluxes(fields, flux.physical)
+        flux.forward()
+        forcing = self.forcing
+        _tendency(flux.spectral, self._kx, self._ky, self._keep_x, self._keep_y,
+                  forcing.vorticity_hat if forcing is not None else self._no_forcing,
+                  forcing is not None, out)
+        return fields
 
     def velocity_gradient(self, state_hat: np.ndarray, vorticity: np.ndarray) -> np.ndarray:
         """Physical ``∂u_i/∂x_j`` ``(4, n, n)``, row ``2i + j``, from two inverse transforms.
@@ -189,7 +194,7 @@ class Vorticity2D:
         and ``∂x u_y = ω + ∂y u_x``.
         """
         if self._gradient_fft is None:
-            self._gradient_fft = RealFFT(self.grid.n, 2, batch=2)
+            self._gradient_fft = RealFFT(self.grid.n, 2, batch=2, truncated=True)
         fft = self._gradient_fft
         _shear_spectra(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral)
         shear = fft.backward()

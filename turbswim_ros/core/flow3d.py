@@ -83,30 +83,30 @@ def _cross(fields, out):
 
 
 @numba.njit(cache=True)
-def _project(c_hat, kx, ky, kz, keep_x, keep_y, keep_z, out):
-    """out ← P(ĉ) on the modes kept by the 2/3 rule, 0 elsewhere and at k = 0."""
+def _project(c_hat, kx, ky, kz, keep_x, keep_y, kept_z, inv_k2, out):
+    """out ← P(ĉ) on the modes kept by the 2/3 rule, 0 elsewhere and at k = 0.
+
+    The last axis keeps its first ``kept_z`` wavenumbers (``3|k_z| < n``): the
+    inner loop has no test, and 1/k² is read, not divided."""
     n0, n1, n2 = out.shape[1], out.shape[2], out.shape[3]
     for i in range(n0):
         a = kx[i]
         for j in range(n1):
             b = ky[j]
-            keep = keep_x[i] and keep_y[j]
-            for l in range(n2):
-                if keep and keep_z[l]:
-                    c = kz[l]
-                    k2 = a * a + b * b + c * c
-                    inv = 1.0 / k2 if k2 > 0.0 else 0.0
-                    cx = c_hat[0, i, j, l]
-                    cy = c_hat[1, i, j, l]
-                    cz = c_hat[2, i, j, l]
-                    d = (a * cx + b * cy + c * cz) * inv
-                    out[0, i, j, l] = cx - a * d
-                    out[1, i, j, l] = cy - b * d
-                    out[2, i, j, l] = cz - c * d
-                else:
-                    out[0, i, j, l] = 0.0
-                    out[1, i, j, l] = 0.0
-                    out[2, i, j, l] = 0.0
+            stop = kept_z if (keep_x[i] and keep_y[j]) else 0
+            for l in range(stop):
+                c = kz[l]
+                cx = c_hat[0, i, j, l]
+                cy = c_hat[1, i, j, l]
+                cz = c_hat[2, i, j, l]
+                d = (a * cx + b * cy + c * cz) * inv_k2[i, j, l]
+                out[0, i, j, l] = cx - a * d
+                out[1, i, j, l] = cy - b * d
+                out[2, i, j, l] = cz - c * d
+            for l in range(stop, n2):
+                out[0, i, j, l] = 0.0
+                out[1, i, j, l] = 0.0
+                out[2, i, j, l] = 0.0
     out[0, 0, 0, 0] = 0.0
     out[1, 0, 0, 0] = 0.0
     out[2, 0, 0, 0] = 0.0
@@ -141,9 +141,14 @@ class Velocity3D:
         self._k = grid.k_axes
         self._keep = grid.kept_axes
         self._scale = 1.0 / grid.normalisation
+        self._kept_z = int(np.count_nonzero(self._keep[2]))       # a prefix: 3 k_z < n
+        if not self._keep[2][: self._kept_z].all():
+            raise ValueError("the kept last-axis wavenumbers must be a prefix")
+        self._inv_k2 = np.ascontiguousarray(grid.inv_k2)
         n = grid.n
-        self._fields_fft = RealFFT(n, 3, batch=6, threads=threads)
-        self._product_fft = RealFFT(n, 3, batch=3, threads=threads)
+        # truncated transforms: û is 2/3-dealiased, and P[u × ω] is dealiased right after
+        self._fields_fft = RealFFT(n, 3, batch=6, threads=threads, truncated=True)
+        self._product_fft = RealFFT(n, 3, batch=3, threads=threads, truncated=True)
 
     # ------------------------------------------------------------ parameters
     @classmethod
@@ -167,7 +172,8 @@ class Velocity3D:
     def _finish(self, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
         _cross(self._fields_fft.physical, self._product_fft.physical)
         self._product_fft.forward()
-        _project(self._product_fft.spectral, *self._k, *self._keep, out)
+        _project(self._product_fft.spectral, *self._k, self._keep[0], self._keep[1], self._kept_z,
+                 self._inv_k2, out)
         if self.forcing is not None:
             self.forcing.add_to(out, state_hat)
         return out

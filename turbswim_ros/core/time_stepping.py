@@ -9,7 +9,9 @@ with ``L`` diagonal. A scheme uses three of its members:
 - ``state_shape``: shape of the spectral state (``L.shape`` or
   ``(components,) + L.shape``);
 - ``explicit_terms(state_hat, t, out) -> out``: the explicit terms ``N(u, t)``
-  (dealiased advection, projection, forcing) written into ``out``.
+  (dealiased advection, projection, forcing) written into ``out``; they
+  vanish outside the modes ``grid.kept`` of the 2/3 rule, and the schemes
+  update those modes only (a dealiased state stays dealiased, bitwise).
 
 The two schemes below treat ``L`` exactly, and are tested against every
 equation of the package (``tests/test_time_stepping.py``):
@@ -28,7 +30,7 @@ equation of the package (``tests/test_time_stepping.py``):
   evaluated by their Taylor series for ``|L dt| < 0.2`` (no cancellation).
 
 Both update the state in place on preallocated buffers; the combination of
-each stage is one fused numba loop (no temporaries). A caller that already
+each stage is one fused numba loop (no temporaries) over the kept modes. A caller that already
 holds ``N(u_n, t_n)`` (the flow gets it from
 ``Equation.explicit_terms_and_fields``, together with the fields it hands to
 swimmers) passes it as ``tendency0``, ideally computed in the scheme's
@@ -43,6 +45,7 @@ from typing import Any, ClassVar, Mapping, Protocol, runtime_checkable
 import numba
 import numpy as np
 
+from .fft import spectral_zeros
 from .forcing import Forcing
 from .grid import SpectralGrid
 from .params import Parameter
@@ -121,38 +124,56 @@ class Equation(Protocol):
 
 
 # ---------------------------------------------------------------- fused kernels
-# State arrays are viewed as (components, M) and operator arrays as (M,).
+# State arrays are viewed as (components, M) and operator arrays as (M,). Every kernel visits the
+# modes of the 2/3 rule only, given as runs [start, stop) of the flat index (kept_runs): outside
+# them a dealiased state and its explicit terms are zero, and the update would leave them zero
+# (e·0 + h·0); in 3D they are 70 % of the array, and the update is bound by memory traffic.
 
 @numba.njit(cache=True)
-def _scaled_euler(out, e, y, dt, z):  # out = e (y + dt z)
+def _scaled_euler(out, e, y, dt, z, runs):  # out = e (y + dt z)
     for c in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            out[c, j] = e[j] * (y[c, j] + dt * z[c, j])
+        for r in range(runs.shape[0]):
+            for j in range(runs[r, 0], runs[r, 1]):
+                out[c, j] = e[j] * (y[c, j] + dt * z[c, j])
 
 
 @numba.njit(cache=True)
-def _combine(out, a, ea, x, b, eb, y, dt, z):  # out = a ea x + b eb (y + dt z)
+def _combine(out, a, ea, x, b, eb, y, dt, z, runs):  # out = a ea x + b eb (y + dt z)
     for c in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            out[c, j] = a * ea[j] * x[c, j] + b * eb[j] * (y[c, j] + dt * z[c, j])
+        for r in range(runs.shape[0]):
+            for j in range(runs[r, 0], runs[r, 1]):
+                out[c, j] = a * ea[j] * x[c, j] + b * eb[j] * (y[c, j] + dt * z[c, j])
 
 
 @numba.njit(cache=True)
-def _etd1(u, e, hphi1, n0):  # u = e u + h φ1 N
+def _etd1(u, e, hphi1, n0, runs):  # u = e u + h φ1 N
     for c in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            u[c, j] = e[j] * u[c, j] + hphi1[j] * n0[c, j]
+        for r in range(runs.shape[0]):
+            for j in range(runs[r, 0], runs[r, 1]):
+                u[c, j] = e[j] * u[c, j] + hphi1[j] * n0[c, j]
 
 
 @numba.njit(cache=True)
-def _etd2(u, e, hphi1, hphi2, r, n0, n1):  # u = e u + h φ1 N_n + r h φ2 (N_n − N_{n−1})
+def _etd2(u, e, hphi1, hphi2, rate, n0, n1, runs):  # u = e u + h φ1 N_n + r h φ2 (N_n − N_{n−1})
     for c in range(u.shape[0]):
-        for j in range(u.shape[1]):
-            u[c, j] = e[j] * u[c, j] + hphi1[j] * n0[c, j] + r * hphi2[j] * (n0[c, j] - n1[c, j])
+        for r in range(runs.shape[0]):
+            for j in range(runs[r, 0], runs[r, 1]):
+                u[c, j] = e[j] * u[c, j] + hphi1[j] * n0[c, j] + rate * hphi2[j] * (n0[c, j] - n1[c, j])
+
+
+def kept_runs(kept: np.ndarray) -> np.ndarray:
+    """``(count, 2)`` int64: the runs ``[start, stop)`` of True in ``kept.ravel()`` (C order)."""
+    flat = np.concatenate([[False], np.asarray(kept, dtype=bool).ravel(), [False]])
+    edges = np.flatnonzero(flat[1:] != flat[:-1])
+    return edges.reshape(-1, 2).astype(np.int64)
 
 
 def _flat(a: np.ndarray, size: int) -> np.ndarray:
-    return a.reshape(-1, size)
+    """``(components, M)`` view of a state array (a padded batch's fields stay views: each is contiguous)."""
+    flat = a.reshape(-1, size)
+    if not np.shares_memory(flat, a):
+        raise ValueError("a state array must be viewable as (components, M): each field contiguous")
+    return flat
 
 
 # ------------------------------------------------------------------ φ functions
@@ -214,6 +235,8 @@ def _bind(scheme: Any, equation: Equation) -> tuple[int, ...]:
     scheme.equation = equation
     scheme.linear = np.ascontiguousarray(equation.linear, dtype=float)
     scheme._size = scheme.linear.size
+    scheme._dim = equation.grid.dim
+    scheme._runs = kept_runs(equation.grid.kept)
     return tuple(equation.state_shape)
 
 
@@ -235,8 +258,8 @@ class IntegratingFactorRK3:
 
     def __init__(self, equation: Equation) -> None:
         shape = _bind(self, equation)
-        self._stage = np.zeros(shape, dtype=complex)
-        self._tendency = np.zeros(shape, dtype=complex)
+        self._stage = spectral_zeros(shape, self._dim)
+        self._tendency = spectral_zeros(shape, self._dim)
         self._factors = _Cache()
 
     @property
@@ -254,11 +277,12 @@ class IntegratingFactorRK3:
         m = self._size
         u0, u1, nl = _flat(state, m), _flat(self._stage, m), _flat(self._tendency, m)
         n0 = self.equation.explicit_terms(state, t, self._tendency) if tendency0 is None else tendency0
-        _scaled_euler(u1, e_full, u0, dt, _flat(n0, m))
+        runs = self._runs
+        _scaled_euler(u1, e_full, u0, dt, _flat(n0, m), runs)
         self.equation.explicit_terms(self._stage, t + dt, self._tendency)
-        _combine(u1, 0.75, e_half, u0, 0.25, e_back, u1, dt, nl)
+        _combine(u1, 0.75, e_half, u0, 0.25, e_back, u1, dt, nl, runs)
         self.equation.explicit_terms(self._stage, t + 0.5 * dt, self._tendency)
-        _combine(u0, 1.0 / 3.0, e_full, u0, 2.0 / 3.0, e_half, u1, dt, nl)
+        _combine(u0, 1.0 / 3.0, e_full, u0, 2.0 / 3.0, e_half, u1, dt, nl, runs)
 
     def reset(self) -> None:
         """Forget any history (none: the scheme is one-step)."""
@@ -288,7 +312,8 @@ class ExponentialAB2:
         self._factors = _Cache()
         self._previous_dt: float | None = None
         shape = _bind(self, equation)
-        self._current, self._previous = np.zeros(shape, dtype=complex), np.zeros(shape, dtype=complex)
+        self._current = spectral_zeros(shape, self._dim)
+        self._previous = spectral_zeros(shape, self._dim)
 
     @property
     def first_tendency(self) -> np.ndarray:
@@ -308,10 +333,10 @@ class ExponentialAB2:
         else:
             n0 = tendency0
         if self._previous_dt is None:
-            _etd1(_flat(state, m), e, hphi1, _flat(n0, m))
+            _etd1(_flat(state, m), e, hphi1, _flat(n0, m), self._runs)
         else:
             r = float(dt) / self._previous_dt
-            _etd2(_flat(state, m), e, hphi1, hphi2, r, _flat(n0, m), _flat(self._previous, m))
+            _etd2(_flat(state, m), e, hphi1, hphi2, r, _flat(n0, m), _flat(self._previous, m), self._runs)
         if n0 is self._current:
             self._current, self._previous = self._previous, self._current
         else:

@@ -222,17 +222,25 @@ class GraphNode(Node):
         while (remaining := deadline - time.monotonic()) > 0:
             self.spin_once(min(_POLL_S, remaining))
 
-    def wait_matched(self, endpoints: Iterable[tuple[Any, str]]) -> None:
+    def wait_matched(self, endpoints: Iterable[tuple[Any, str]],
+                     producers: Callable[[], Iterable[str]] | None = None) -> None:
         """Wait until each publisher has a subscriber and each subscription a publisher.
 
         Volatile reliable messages sent before a match are lost, so a node
         starts the lockstep only when every topic it talks on is connected.
+        ``producers``: the graph nodes that own the peers' endpoints; while they
+        are all in the ROS graph the wait goes on as in :meth:`wait_for_start`
+        (a loaded machine's discovery can take longer than ``graph.timeout_s``),
+        else it fails after ``graph.timeout_s``.
         """
         for endpoint, peer in endpoints:
             count = (endpoint.get_subscription_count if hasattr(endpoint, "get_subscription_count")
                      else endpoint.get_publisher_count)
-            self.spin_until(lambda: count() >= 1,
-                            f"{peer} on {endpoint.topic_name} (no matching endpoint)")
+            what = f"{peer} on {endpoint.topic_name} (no matching endpoint)"
+            if producers is None:
+                self.spin_until(lambda: count() >= 1, what)
+            else:
+                self.wait_for_start(lambda: count() >= 1, what, producers)
 
     def wait_all_acked(self, publishers: Sequence[Any], timeout: float = 5.0) -> None:
         """Before exiting: let reliable publishers deliver what they sent (bounded)."""

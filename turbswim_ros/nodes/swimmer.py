@@ -195,18 +195,21 @@ class Swimmer(GraphNode):
                                   tie_break=self.sections["learning"]["tie_break"], shard_id=self.shard_id,
                                   num_shards=self.num_shards, time=float(ref.time))
         self.time = float(ref.time)
-        self.spin_until(lambda: self.q_base is not None, f"the learner's first Q matrix on {topics.Q_MATRIX}")
+        # The peers are up and started: while they stay in the ROS graph, a slow discovery is waited for.
+        peers = lambda: [topics.FLOW_SOLVER_NODE, topics.LEARNER_NODE]  # noqa: E731
+        self.wait_for_start(lambda: self.q_base is not None,
+                            f"the learner's first Q matrix on {topics.Q_MATRIX}", lambda: [topics.LEARNER_NODE])
         endpoints = [(self.request_publisher, "the flow solver"), (self.changes_publisher, "the learner"),
                      (self.arrivals_publisher, "the learner"), (self.status_publisher, "the learner"),
                      (self.samples_subscription, "the flow solver")]
         if self.policy.swimmer_states_interval:
             endpoints.append((self.states_publisher, "the learner"))
+        self.wait_matched(endpoints, peers)
         if self.external:
-            endpoints += [(self.observation_publisher, "an external controller"),
-                          (self.action_subscription, "an external controller")]
             self.get_logger().info(f"waiting for the external controller on "
                                    f"{topics.control_action(self.shard_id)} (graph.timeout_s)")
-        self.wait_matched(endpoints)
+            self.wait_matched([(self.observation_publisher, "an external controller"),
+                               (self.action_subscription, "an external controller")])
         if self.external:
             self.controller_nodes = self._controllers()
             self.get_logger().info(f"controller: {', '.join(self.controller_nodes)}")
