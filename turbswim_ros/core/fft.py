@@ -194,7 +194,7 @@ class RealFFT:
             physical, spectral = self.physical[b], self.spectral[b]
             band = spectral[..., : kc + 1]                          # kept last-axis wavenumbers
             # first-axis pencils: in 3D only at kept middle-axis wavenumbers (two blocks, ±k)
-            pencils = ([band] if dim == 2 else [band[:, : kc + 1], band[:, n - kc:]])
+            pencils = ([band] if dim == 2 else [band[:, : kc + 1]] + ([band[:, n - kc:]] if kc else []))
             rows = self._plan(physical, spectral, (last,), "FFTW_FORWARD")
             firsts = [self._plan(p, p, (0,), "FFTW_FORWARD") for p in pencils]
             middles = [self._plan(band, band, (1,), "FFTW_FORWARD")] if dim == 3 else []
