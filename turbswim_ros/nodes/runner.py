@@ -61,6 +61,8 @@ EXIT_ERROR = 1
 EXIT_PARAMETER = 2
 
 _POLL_S = 0.05
+DISCOVERY_GRACE_S = 10.0
+"""Least seconds a start-up wait gives a producer it has never seen in the ROS graph to appear."""
 READER_DEPTH = 1000
 """Least history depth of every subscription (:meth:`GraphNode.subscribe`)."""
 
@@ -183,8 +185,12 @@ class GraphNode(Node):
         own first wait names the shards still missing) is in the ROS graph the wait goes on,
         with a line every ``graph.timeout_s``, up to ``graph.startup_timeout_s``; when one is
         absent for ``graph.timeout_s`` it fails as :meth:`spin_until` does, naming what was missing.
+        A producer never seen yet gets at least :data:`DISCOVERY_GRACE_S` from the start of the
+        wait to appear: nodes started together on a loaded machine once took longer than a short
+        ``graph.timeout_s`` (2.5 s) to discover each other.
         """
         start = time.monotonic()
+        seen: set[str] = set()
         while True:
             try:
                 self.spin_until(ready, what)
@@ -192,6 +198,10 @@ class GraphNode(Node):
             except WaitTimeout:                   # (a pin conflict or any other error: raised)
                 waited = time.monotonic() - start
                 names, expected = set(self.get_node_names()), list(producers())
+                seen |= names & set(expected)
+                absent = set(expected) - names
+                if absent and absent.isdisjoint(seen) and waited < min(DISCOVERY_GRACE_S, self.startup_timeout_s):
+                    continue                      # never discovered yet: a moment more
                 if not expected or not names.issuperset(expected) or waited >= self.startup_timeout_s:
                     raise
                 text = what() if callable(what) else what
