@@ -179,12 +179,15 @@ def release_orphan_watchdog() -> None:
 
 
 def guard_exit(seconds: int = EXIT_GUARD_S) -> None:
-    """From now on SIGINT/SIGTERM/SIGHUP end the process at once, and SIGALRM ends it after ``seconds``.
+    """From now on SIGINT/SIGTERM end the process at once, and SIGALRM ends it after ``seconds``.
 
     For executables only, once their files are closed: what remains (rclpy's and
-    DDS's teardown) may hang in C++, where no Python handler runs. An orphan's
-    watchdog (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside the alarm.
+    DDS's teardown) may hang in C++, where no Python handler runs. The parent-death
+    notice is ignored from now on (its repeats, one per launcher thread, would
+    otherwise end an orphan that is already on its way out); an orphan's watchdog
+    (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside the alarm.
     """
-    for signum in (signal.SIGINT, signal.SIGTERM, PARENT_DEATH_SIGNAL, signal.SIGALRM):
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
         signal.signal(signum, signal.SIG_DFL)
+    signal.signal(PARENT_DEATH_SIGNAL, signal.SIG_IGN)
     signal.alarm(int(seconds))
