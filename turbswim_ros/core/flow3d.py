@@ -25,7 +25,7 @@ from typing import Any, ClassVar, Mapping
 import numba
 import numpy as np
 
-from .fft import RealFFT
+from .fft import RealFFT, kept_index
 from .forcing import ConstantPowerForcing
 from .grid import SpectralGrid
 from .params import Parameter
@@ -141,9 +141,7 @@ class Velocity3D:
         self._k = grid.k_axes
         self._keep = grid.kept_axes
         self._scale = 1.0 / grid.normalisation
-        self._kept_z = int(np.count_nonzero(self._keep[2]))       # a prefix: 3 k_z < n
-        if not self._keep[2][: self._kept_z].all():
-            raise ValueError("the kept last-axis wavenumbers must be a prefix")
+        self._kept_z = kept_index(grid.n) + 1                      # the last axis keeps k_z = 0 .. n/3
         self._inv_k2 = np.ascontiguousarray(grid.inv_k2)
         n = grid.n
         # truncated transforms: û is 2/3-dealiased, and P[u × ω] is dealiased right after

@@ -171,7 +171,7 @@ def kept_runs(kept: np.ndarray) -> np.ndarray:
 def _flat(a: np.ndarray, size: int) -> np.ndarray:
     """``(components, M)`` view of a state array (a padded batch's fields stay views: each is contiguous)."""
     flat = a.reshape(-1, size)
-    if not np.shares_memory(flat, a):
+    if not np.may_share_memory(flat, a):          # (a reshape that must copy shares nothing: bounds suffice)
         raise ValueError("a state array must be viewable as (components, M): each field contiguous")
     return flat
 
