@@ -98,3 +98,21 @@ def test_import_does_not_load_rclpy(name, path, import_results):
     assert result.returncode == 0, f"{name} does not import on its own:\n{result.stderr[-3000:]}"
     loaded = json.loads(result.stdout.strip().splitlines()[-1])
     assert not loaded, f"importing {name} loads {loaded}: the core must run without ROS 2"
+
+
+HEAVY_AT_FIRST_USE = ("pyfftw", "dask", "scipy.stats")
+"""Imported where first used, not at start-up: pyFFTW (whose package import loads ``dask.array`` and
+``scipy.fftpack``) and ``scipy.stats`` cost ≈ 2.5 s of every process start on this machine."""
+
+START_UP_CHECK = ("import json, sys; import turbswim_ros.core.engine, turbswim_ros.core.shard, "
+                  "turbswim_ros.core.statistics, turbswim_ros.core.survival; "
+                  "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in ('pyfftw', 'dask') "
+                  "or m == 'scipy.stats' or m.startswith('scipy.stats.'))))")
+
+
+def test_the_engines_import_leaves_the_heavy_libraries_to_their_first_use():
+    result = subprocess.run([sys.executable, "-c", START_UP_CHECK], cwd=REPO_ROOT, capture_output=True,
+                            text=True, timeout=180, stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stderr[-3000:]
+    loaded = json.loads(result.stdout.strip().splitlines()[-1])
+    assert not loaded, f"importing the engine loads {loaded[:8]}: {HEAVY_AT_FIRST_USE} belong to their first use"

@@ -43,10 +43,12 @@ import tempfile
 import threading
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
-import pyfftw
+
+if TYPE_CHECKING:
+    import pyfftw
 
 __all__ = ["FIELD_PAD_BYTES", "RealFFT", "PLANNER_FLAGS", "kept_index", "padded_batch", "spectral_zeros",
            "wisdom_path"]
@@ -55,6 +57,20 @@ __all__ = ["FIELD_PAD_BYTES", "RealFFT", "PLANNER_FLAGS", "kept_index", "padded_
 PLANNER_FLAGS = ("FFTW_MEASURE",)
 
 _process_lock = threading.Lock()
+
+
+def _fftw():
+    """pyFFTW, imported at first use, not with this module.
+
+    Importing the package also imports its ``interfaces``, which load
+    ``scipy.fftpack`` and, where dask is installed, ``dask.array`` (≈ 1.4 s
+    together, most of a node's start-up): the processes that import the core but
+    never transform (swimmer shards, the learner, replay, the report tools) do
+    not pay for it.
+    """
+    import pyfftw
+
+    return pyfftw
 
 
 def wisdom_path() -> Path:
@@ -81,9 +97,9 @@ def _shared_wisdom() -> Iterator[None]:
             if path.exists() and path.stat().st_size:
                 with open(path, "rb") as fh:
                     stored = pickle.load(fh)
-                pyfftw.import_wisdom(stored)
+                _fftw().import_wisdom(stored)
             yield
-            learnt = pyfftw.export_wisdom()
+            learnt = _fftw().export_wisdom()
             if learnt != stored:
                 tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
                 with open(tmp, "wb") as fh:
@@ -110,7 +126,7 @@ def padded_batch(shape: tuple[int, ...], dtype: type) -> np.ndarray:
     itemsize = np.dtype(dtype).itemsize
     field = int(np.prod(shape[1:]))
     stride = field + FIELD_PAD_BYTES // itemsize
-    flat = pyfftw.zeros_aligned(shape[0] * stride, dtype=dtype)
+    flat = _fftw().zeros_aligned(shape[0] * stride, dtype=dtype)
     strides = (stride * itemsize,) + np.empty(shape[1:], dtype=dtype).strides
     return np.lib.stride_tricks.as_strided(flat, shape=shape, strides=strides)
 
@@ -159,7 +175,7 @@ class RealFFT:
         self.truncated = bool(truncated)
         physical_shape = (batch,) + (n,) * dim
         spectral_shape = (batch,) + (n,) * (dim - 1) + (n // 2 + 1,)
-        self.physical = pyfftw.empty_aligned(physical_shape, dtype="float64")
+        self.physical = _fftw().empty_aligned(physical_shape, dtype="float64")
         self.spectral = padded_batch(spectral_shape, np.complex128)
         with _shared_wisdom():
             if self.truncated:
@@ -172,7 +188,7 @@ class RealFFT:
     def _plan(self, source: np.ndarray, target: np.ndarray, axes: tuple[int, ...], direction: str,
               destroy: bool = False) -> pyfftw.FFTW:
         flags = PLANNER_FLAGS + (("FFTW_DESTROY_INPUT",) if destroy else ())
-        return pyfftw.FFTW(source, target, axes=axes, direction=direction, flags=flags,
+        return _fftw().FFTW(source, target, axes=axes, direction=direction, flags=flags,
                            threads=self.threads)
 
     def _full_plans(self) -> tuple[list, list]:

@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 from .columns import ColumnStore
 from .params import Parameter
@@ -259,6 +258,7 @@ def fit_exponential_tail(T: np.ndarray, tail_start_quantile: float = 0.5,
         raise ValueError("the tail has no spread: all tail arrival times are equal")
     rate = 1.0 / tau
     alpha = 1.0 - confidence
+    from scipy import stats as scipy_stats  # here, not at the top: ≈ 1 s of import a node need not pay
     chi_low, chi_high = scipy_stats.chi2.ppf([alpha / 2, 1 - alpha / 2], 2 * m)
     _, P = ccdf(T_sorted)
     slope, intercept = np.polyfit(tail, np.log(P[k + 1:]), 1)
@@ -294,6 +294,7 @@ def t_interval(values: Any, confidence: float = 0.95) -> tuple[float, float, flo
     mean = float(np.mean(v))
     if v.size < 2:
         return mean, math.nan, math.nan
+    from scipy import stats as scipy_stats  # here, not at the top: ≈ 1 s of import a node need not pay
     half = float(scipy_stats.t.ppf(0.5 + confidence / 2, v.size - 1) * np.std(v, ddof=1) / math.sqrt(v.size))
     return mean, mean - half, mean + half
 

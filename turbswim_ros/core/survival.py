@@ -56,7 +56,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 
 @dataclass(frozen=True)
@@ -82,6 +81,7 @@ def normal_quantile(confidence: float) -> float:
     """z of a two-sided normal interval at ``confidence``."""
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence = {confidence!r} must lie in (0, 1)")
+    from scipy import stats as scipy_stats  # here, not at the top: ≈ 1 s of import a node need not pay
     return float(scipy_stats.norm.ppf(0.5 + confidence / 2))
 
 
@@ -267,6 +267,7 @@ def censored_exponential_tail(trips: Trips, tail_start: float, confidence: float
         raise ValueError(f"an exponential tail beyond T0 = {tail_start!r} needs ≥ 2 arrivals there, got {m}")
     tau = float(np.sum(trips.duration[beyond] - tail_start)) / m
     alpha = 1.0 - confidence
+    from scipy import stats as scipy_stats  # here, not at the top: ≈ 1 s of import a node need not pay
     chi_low, chi_high = scipy_stats.chi2.ppf([alpha / 2, 1 - alpha / 2], 2 * m)
     return {"tau": tau, "tau_low": 2 * m * tau / chi_high, "tau_high": 2 * m * tau / chi_low,
             "fit_start": float(tail_start), "amplitude": float(kaplan_meier(trips)(tail_start)),
@@ -324,6 +325,7 @@ def rate_based_mean(arrival_time: np.ndarray, swimmer_id: np.ndarray, num_swimme
     delta = t1 - t0
     if mean == 0:
         return Estimate(math.inf, math.nan, math.inf, 0, "no arrivals in the window")
+    from scipy import stats as scipy_stats  # here, not at the top: ≈ 1 s of import a node need not pay
     half = (float(scipy_stats.t.ppf(0.5 + confidence / 2, num_swimmers - 1) * np.std(counts, ddof=1)
                   / math.sqrt(num_swimmers)) if num_swimmers > 1 else math.inf)
     value = delta / mean - delay
