@@ -299,9 +299,28 @@ def test_concurrent_points_spin_the_shared_flow_up_once(tmp_path):
 
 
 def test_estimated_time_left():
-    assert math.isnan(estimate_remaining([], [1.0], 3, 2)), "no finished point: nothing to estimate from"
+    assert math.isnan(estimate_remaining([], [(1.0, None)], 3, 2)), "nothing finished, no progress: no estimate"
     # mean point 10 s; 4 waiting + one running for 4 s (6 s left) on 2 processes: (40 + 6)/2.
-    assert estimate_remaining([8.0, 12.0], [4.0], 4, 2) == pytest.approx(23.0)
+    assert estimate_remaining([8.0, 12.0], [(4.0, None)], 4, 2) == pytest.approx(23.0)
+    # The same running point reporting 25 % after 4 s has 12 s left at its own rate: (40 + 12)/2.
+    assert estimate_remaining([8.0, 12.0], [(4.0, 0.25)], 4, 2) == pytest.approx(26.0)
+    # Nothing finished yet: the running points' projected durations (16 s, 20 s) stand in for the mean.
+    assert estimate_remaining([], [(4.0, 0.25), (10.0, 0.5)], 2, 2) == pytest.approx((2 * 18.0 + 12.0 + 10.0) / 2)
+
+
+def test_a_points_progress_file_is_what_the_run_reported(tmp_path):
+    from turbswim_ros.core.progress import RunProgress
+    from turbswim_ros.sweep.point import PROGRESS_FILE, ProgressFile, read_progress
+
+    assert read_progress(tmp_path) is None, "no file yet"
+    write = ProgressFile(tmp_path)
+    write(RunProgress(step=10, time=float("nan"), start_time=0.0, tau_omega=float("nan"), duration=100.0,
+                      arrivals=None))
+    assert read_progress(tmp_path) is None, "τ_Ω not known yet: nothing written"
+    write(RunProgress(step=500, time=3.5, start_time=1.5, tau_omega=0.5, duration=16.0, arrivals=None))
+    assert read_progress(tmp_path) == {"fraction": 0.25, "simulated_tau": 4.0, "duration_tau": 16.0, "step": 500}
+    (tmp_path / PROGRESS_FILE).write_text("{not json", encoding="utf-8")
+    assert read_progress(tmp_path) is None, "an unreadable file is no progress, not an error"
 
 
 @pytest.mark.skipif(not (REPO / ".ws" / "install" / "setup.bash").is_file(),

@@ -10,6 +10,7 @@ Layout of a sweep folder (``<sweep.output>/<sweep.name>``)::
         run.mcap, params.yaml, arrivals.csv, q_history.npz, flow_diagnostics.csv
         summary.json, summary.md   made from the MCAP log (the measurement window's ⟨T⟩)
         worker.log             the point process's output
+        progress.json          how far the run is (fraction of its τ_Ω, step), rewritten as it goes
         completed.json         the completed marker, written last (atomically)
 
 A point is done when its ``completed.json`` exists and names the same
@@ -47,6 +48,7 @@ MARKER = "completed.json"
 POINT_FILE = "point.yaml"
 META_FILE = "point.json"
 LOG_FILE = "worker.log"
+PROGRESS_FILE = "progress.json"
 STOP_GRACE_S = 30.0
 BASE_PYTHONPATH = "TURBSWIM_SWEEP_BASE_PYTHONPATH"
 """The PYTHONPATH a worker had (point processes get the source tree in front; the graph undoes it)."""
@@ -115,6 +117,32 @@ def _write_json_atomic(path: Path, data: Mapping[str, Any]) -> None:
     partial = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     partial.write_text(json.dumps(data, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
     os.replace(partial, path)
+
+
+def read_progress(folder: Path) -> dict[str, Any] | None:
+    """The point's last :data:`PROGRESS_FILE` (``fraction``, ``simulated_tau``, ``duration_tau``,
+    ``step``), or None where there is none yet (or it cannot be read: it is replaced atomically)."""
+    try:
+        data = json.loads((Path(folder) / PROGRESS_FILE).read_text(encoding="utf-8"))
+        return data if isinstance(data, dict) and isinstance(data.get("fraction"), (int, float)) else None
+    except (OSError, ValueError):
+        return None
+
+
+class ProgressFile:
+    """A run's progress callback (:class:`~turbswim_ros.core.progress.RunProgress`) that keeps the
+    point's :data:`PROGRESS_FILE` up to date, so the task can tell the driver how far the point is."""
+
+    def __init__(self, folder: Path) -> None:
+        self.path = Path(folder) / PROGRESS_FILE
+
+    def __call__(self, progress: Any) -> None:
+        simulated = (progress.time - progress.start_time) / progress.tau_omega
+        if not (simulated >= 0.0 and progress.duration > 0.0):   # τ_Ω unknown yet (NaN): nothing to say
+            return
+        _write_json_atomic(self.path, {"fraction": min(1.0, simulated / progress.duration),
+                                       "simulated_tau": simulated, "duration_tau": progress.duration,
+                                       "step": int(progress.step)})
 
 
 @dataclass(frozen=True)
@@ -276,8 +304,13 @@ def _run_engine(folder: Path, config: Mapping[str, Any], meta: Mapping[str, Any]
     from ..io.log_policy import LoggingPolicy
     from ..io.run_folder import record_engine_run
 
-    engine = Engine(config, progress=ProgressPrinter(stream=out),
-                    messages=lambda text: print(text, file=out, flush=True))
+    printer, progress_file = ProgressPrinter(stream=out), ProgressFile(folder)
+
+    def progress(state) -> None:
+        printer(state)
+        progress_file(state)
+
+    engine = Engine(config, progress=progress, messages=lambda text: print(text, file=out, flush=True))
     policy = replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=meta["swimmer_state_interval"])
     return record_engine_run(folder, engine, policy=policy, progress_every=5000)
 

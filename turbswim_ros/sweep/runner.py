@@ -73,17 +73,24 @@ def format_duration(seconds: float) -> str:
     return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s" if m else f"{s}s"
 
 
-def estimate_remaining(durations: Sequence[float], running_elapsed: Sequence[float], pending: int,
+def estimate_remaining(durations: Sequence[float], running: Sequence[tuple[float, float | None]], pending: int,
                        processes: int) -> float:
-    """Seconds left: pending points and the rest of the running ones at the mean point duration.
+    """Seconds left: the pending points at the mean point duration, the running ones at their own rate.
 
-    NaN until a point has finished (no duration to go by).
+    ``running``: ``(seconds since it started, fraction of its run done or None)`` per running
+    point. A running point with a fraction ``f > 0`` has ``elapsed·(1 − f)/f`` left, and its
+    projected duration ``elapsed/f`` stands in for the mean while no point has finished; one
+    without a fraction has ``mean − elapsed`` left (at least 5 % of the mean). NaN while there is
+    nothing to go by (no finished point and no fraction).
     """
-    if not durations:
+    projected = [elapsed / f for elapsed, f in running if f is not None and f > 0.0]
+    known = list(durations) or projected
+    if not known:
         return float("nan")
-    mean = sum(durations) / len(durations)
-    work = pending * mean + sum(max(mean - e, 0.05 * mean) for e in running_elapsed)
-    return work / max(1, min(processes, pending + len(running_elapsed)))
+    mean = sum(known) / len(known)
+    left = [elapsed * (1.0 - f) / f if f is not None and f > 0.0 else max(mean - elapsed, 0.05 * mean)
+            for elapsed, f in running]
+    return (pending * mean + sum(left)) / max(1, min(processes, pending + len(running)))
 
 
 @dataclass
@@ -92,6 +99,7 @@ class _Started:
     worker: str
     host: str
     pid: int
+    fraction: float | None = None   # of its run done, from the point's progress events
 
 
 class SweepRunner:
@@ -243,6 +251,9 @@ class SweepRunner:
                     self.say(f"started {name} on {message['worker']}")
                 running[name] = seen[name] = _Started(wallclock.perf_counter(), message["worker"],
                                                       message["host"], int(message["pid"]))
+            elif message["event"] == "progress":
+                if name in running:
+                    running[name].fraction = float(message["fraction"])
             elif message["event"] == "failed":
                 running.pop(name, None)
                 self.say(f"{name} failed on {message['worker']} ({message['reason']}); "
@@ -275,10 +286,13 @@ class SweepRunner:
         workers = max(1, len(live or ()))
         now = wallclock.perf_counter()
         waiting = max(0, remaining - len(running))
-        eta = estimate_remaining(durations, [now - r.since for r in running.values()], waiting, workers)
-        self.say(f"{done + len(result.completed)}/{len(self.sweep.points)} done, {len(running)} running, "
-                 f"{waiting} waiting, {len(result.failed)} failed on {workers} worker(s); elapsed "
-                 f"{format_duration(elapsed)}, estimated time left {format_duration(eta)}")
+        eta = estimate_remaining(durations, [(now - r.since, r.fraction) for r in running.values()], waiting,
+                                 workers)
+        shown = [f"{name} {r.fraction:.0%}" for name, r in running.items() if r.fraction is not None]
+        self.say(f"{done + len(result.completed)}/{len(self.sweep.points)} done, {len(running)} running"
+                 f"{' (' + ', '.join(shown) + ')' if shown else ''}, {waiting} waiting, {len(result.failed)} "
+                 f"failed on {workers} worker(s); elapsed {format_duration(elapsed)}, estimated time left "
+                 f"{format_duration(eta)}")
 
     def _wait_for_points(self, seen: dict[str, _Started]) -> None:
         """Point processes this host started that still run (a stopped worker's): wait, then SIGKILL."""

@@ -19,7 +19,8 @@ keyed on the worker's pid), which it takes as a Ctrl-C, and the scheduler reruns
 process that fails raises :class:`PointFailed`, which Dask retries
 (``retries=`` on submit) before the driver counts the point as failed.
 
-Each start and failure is published on the sweep's event topic
+Each start and failure, and each new :data:`~.point.PROGRESS_FILE` of the point
+(how far its run is), is published on the sweep's event topic
 (:meth:`distributed.Worker.log_event`), which the driver's progress reads.
 """
 
@@ -34,8 +35,8 @@ from pathlib import Path
 from typing import Any
 
 from ..lifetime import PARENT_ENV
-from .point import BASE_PYTHONPATH, INTERRUPTED, LOG_FILE, STOP_GRACE_S, WORKER_ENV, PointJob, is_complete, \
-    point_lock
+from .point import BASE_PYTHONPATH, INTERRUPTED, LOG_FILE, PROGRESS_FILE, STOP_GRACE_S, WORKER_ENV, PointJob, \
+    is_complete, point_lock, read_progress
 
 POLL_S = 0.5
 SOURCE_ROOT = Path(__file__).resolve().parents[2]
@@ -96,6 +97,19 @@ def _stop(process: subprocess.Popen) -> int:
         return process.wait()
 
 
+def _relay_progress(folder: Path, reported: int | None, worker: Any, topic: str, name: str) -> int | None:
+    """Publish the point's progress file when it is new (by its modification time); returns that time."""
+    try:
+        stamp = os.stat(folder / PROGRESS_FILE).st_mtime_ns
+    except OSError:
+        return reported
+    if stamp != reported:
+        progress = read_progress(folder)
+        if progress is not None:
+            worker.log_event(topic, {"event": "progress", "name": name, "fraction": float(progress["fraction"])})
+    return stamp
+
+
 def run_point_task(job: PointJob, topic: str, stop_event: str, threads: int = 1) -> dict[str, Any]:
     """Run one point on this Dask worker; ``{"name", "status": completed|interrupted, ...}``.
 
@@ -119,10 +133,12 @@ def run_point_task(job: PointJob, topic: str, stop_event: str, threads: int = 1)
             started = wallclock.perf_counter()
             wanted.worker.log_event(topic, {"event": "started", "name": job.name, "worker": worker,
                                             "host": host, "pid": process.pid})
+            reported = None
             while process.poll() is None:
                 if not wanted():
                     _stop(process)
                     return {**outcome, "status": "interrupted"}
+                reported = _relay_progress(folder, reported, wanted.worker, topic, job.name)
                 wallclock.sleep(POLL_S)
     status = process.returncode
     if status == 0 and is_complete(folder):
