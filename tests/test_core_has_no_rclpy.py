@@ -6,7 +6,8 @@ top-level modules, and any package added later, e.g. ``envs``) is plain
 numpy/scipy (and mcap), usable without rclpy. The modules are found by walking
 the source tree, so a new package is covered without editing this file. Two
 checks per module: its source names no rclpy import (also not inside a
-function), and importing it in a fresh interpreter does not load rclpy
+function), and importing it in a fresh interpreter (a fork of one that has
+imported only numpy, numba, yaml and mcap) does not load rclpy
 transitively.
 """
 
@@ -16,7 +17,6 @@ import ast
 import json
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -75,29 +75,62 @@ def test_source_has_no_rclpy_import(name, path):
     assert not found, f"{name} imports rclpy ({'; '.join(found)}): the core must run without ROS 2"
 
 
-IMPORT_CHECK = ("import importlib, json, sys; importlib.import_module(sys.argv[1]); "
-                "print(json.dumps(sorted(m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.'))))")
+PRELOADED = ("numpy", "numba", "yaml", "mcap")
+"""Imported once by the checker before it forks (third-party, none of them loads rclpy: checked)."""
 
-
-def import_in_fresh_interpreter(name: str) -> subprocess.CompletedProcess:
-    """Import ``name`` from the source tree (cwd first on sys.path) in a new interpreter."""
-    return subprocess.run([sys.executable, "-c", IMPORT_CHECK, name], cwd=REPO_ROOT, capture_output=True,
-                          text=True, timeout=180, stdin=subprocess.DEVNULL)
+RESULT = "@@import-check "
+FORK_CHECKER = r"""
+import importlib, json, os, sys
+for name in sys.argv[1:]:
+    importlib.import_module(name)
+ros = lambda: sorted(m for m in sys.modules if m == "rclpy" or m.startswith("rclpy."))
+print("@@import-check " + json.dumps({"name": "", "ok": not ros(), "rclpy": ros(), "error": ""}), flush=True)
+for line in sys.stdin:
+    name = line.strip()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        try:
+            importlib.import_module(name)
+            out = {"ok": True, "rclpy": ros(), "error": ""}
+        except BaseException:
+            import traceback
+            out = {"ok": False, "rclpy": ros(), "error": traceback.format_exc()[-3000:]}
+        os.write(write, json.dumps(out).encode())
+        os._exit(0)
+    os.close(write)
+    data = b""
+    while chunk := os.read(read, 65536):
+        data += chunk
+    os.close(read)
+    _, status = os.waitpid(pid, 0)
+    out = json.loads(data) if data else {"ok": False, "rclpy": [], "error": f"the import died (status {status})"}
+    print("@@import-check " + json.dumps({"name": name, **out}), flush=True)
+"""
 
 
 @pytest.fixture(scope="module")
-def import_results() -> dict[str, subprocess.CompletedProcess]:
-    """All the imports at once, a few interpreters in parallel (each takes 1-2 s, mostly start-up)."""
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        return dict(zip(IDS, pool.map(import_in_fresh_interpreter, IDS)))
+def import_results() -> dict[str, dict]:
+    """Each module imported in a fresh fork of one interpreter that has imported only :data:`PRELOADED`.
+
+    A fork per module gives each import the state of a fresh interpreter without paying the
+    interpreter's and numpy/numba's start-up (≈ 1 s) 80 times over; the preloaded libraries are
+    checked to leave rclpy out (the first result line, name "").
+    """
+    result = subprocess.run([sys.executable, "-c", FORK_CHECKER, *PRELOADED], cwd=REPO_ROOT, input="\n".join(IDS),
+                            capture_output=True, text=True, timeout=600)
+    lines = [json.loads(line[len(RESULT):]) for line in result.stdout.splitlines() if line.startswith(RESULT)]
+    assert result.returncode == 0 and lines, f"the import checker failed:\n{result.stderr[-3000:]}"
+    assert lines[0]["name"] == "" and lines[0]["ok"], f"the preloaded {PRELOADED} load {lines[0]['rclpy']}"
+    return {line["name"]: line for line in lines[1:]}
 
 
 @pytest.mark.parametrize("name,path", MODULES, ids=IDS)
 def test_import_does_not_load_rclpy(name, path, import_results):
     result = import_results[name]
-    assert result.returncode == 0, f"{name} does not import on its own:\n{result.stderr[-3000:]}"
-    loaded = json.loads(result.stdout.strip().splitlines()[-1])
-    assert not loaded, f"importing {name} loads {loaded}: the core must run without ROS 2"
+    assert result["ok"], f"{name} does not import on its own:\n{result['error']}"
+    assert not result["rclpy"], f"importing {name} loads {result['rclpy']}: the core must run without ROS 2"
 
 
 HEAVY_AT_FIRST_USE = ("pyfftw", "dask", "scipy.stats")
