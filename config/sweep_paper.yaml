@@ -4,13 +4,13 @@
 #
 #   python -m turbswim_ros.cli.sweep run config/sweep_paper.yaml
 #
-# Cost per point, measured on this 2-core machine while it was shared (load
-# ≈ 4-5): one point of 40 τ_Ω (Ṽ_s = 1, B̃ = 0.5) took 69 s of wall time in
-# one process, i.e. ≈ 1.7 s per τ_Ω at 256² with 10,000 + 10,000 swimmers and
-# δt from the CFL condition (≈ 0.006 ≈ τ_Ω/76; ≈ 21 ms per iteration when the
-# machine is quiet). A point below (1,000 τ_Ω) therefore costs ≈ 29 minutes and
-# ≈ 150 MB of MCAP log; the 36 points ≈ 9 hours with 2 processes on 2 free cores.
-# The paper's own δt = 5·10⁻⁴ (flow.dt_max: 0.0005) would cost ≈ 12× more.
+# Cost per point, measured on this 2-core machine (AMD EPYC, 2026-12-17, the grid
+# of docs/reproduction.md section 5): 24-27 min of wall time a point of 1,000 τ_Ω
+# with two points at once on the two cores and nothing else running (≈ 74,000
+# iterations at 46-49 iterations/s each; δt from the CFL condition ≈ 0.0061 ≈
+# τ_Ω/74), 14-34 MB of MCAP log at graph.log_level: study; the 36 points ≈ 7.5
+# hours with 2 processes. The paper's own δt = 5·10⁻⁴ (flow.dt_max: 0.0005)
+# would cost ≈ 12× more.
 sweep:
   name: paper
   output: runs/sweeps
