@@ -321,6 +321,8 @@ def test_a_points_progress_file_is_what_the_run_reported(tmp_path):
     assert read_progress(tmp_path) == {"fraction": 0.25, "simulated_tau": 4.0, "duration_tau": 16.0, "step": 500}
     (tmp_path / PROGRESS_FILE).write_text("{not json", encoding="utf-8")
     assert read_progress(tmp_path) is None, "an unreadable file is no progress, not an error"
+    ProgressFile(tmp_path / "gone")(RunProgress(step=1, time=1.0, start_time=0.0, tau_omega=0.5, duration=4.0,
+                                                arrivals=None))   # cannot write: the run goes on
 
 
 @pytest.mark.skipif(not (REPO / ".ws" / "install" / "setup.bash").is_file(),

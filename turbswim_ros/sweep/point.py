@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import shutil
 import signal
@@ -137,12 +138,17 @@ class ProgressFile:
         self.path = Path(folder) / PROGRESS_FILE
 
     def __call__(self, progress: Any) -> None:
-        simulated = (progress.time - progress.start_time) / progress.tau_omega
+        """``progress``: a :class:`~turbswim_ros.core.progress.RunProgress`."""
+        tau = progress.tau_omega
+        simulated = (progress.time - progress.start_time) / tau if tau > 0.0 else math.nan
         if not (simulated >= 0.0 and progress.duration > 0.0):   # τ_Ω unknown yet (NaN): nothing to say
             return
-        _write_json_atomic(self.path, {"fraction": min(1.0, simulated / progress.duration),
-                                       "simulated_tau": simulated, "duration_tau": progress.duration,
-                                       "step": int(progress.step)})
+        try:   # progress is for the driver's report only: a full disk must not end the run
+            _write_json_atomic(self.path, {"fraction": min(1.0, simulated / progress.duration),
+                                           "simulated_tau": simulated, "duration_tau": progress.duration,
+                                           "step": int(progress.step)})
+        except OSError:
+            pass
 
 
 @dataclass(frozen=True)
