@@ -288,3 +288,31 @@ def test_tie_break_decides_how_smart_swimmers_start_from_a_flat_q(tie_break):
     for part in parts:
         part.sense(cellular_samples(part.sample_positions()), 0, 0.0, 0.02, q)
     assert np.array_equal(np.concatenate([p.action for p in parts]), whole.action)
+
+
+@pytest.mark.parametrize("tie_break", ["lowest", "random"])
+def test_a_master_entering_a_state_takes_the_epsilon_greedy_action_of_its_own_draws(tie_break):
+    """The sense kernel's choice is qlearning.epsilon_greedy on the master's counter-based draws of
+    that step (stream EXPLORATION, keyed by id and step): checked row by row at every state entry,
+    with Q rows that tie, ε large enough that exploration is exercised, and the new action's ô."""
+    from turbswim_ros.core import random_streams
+    from turbswim_ros.core.shard import STREAM_EXPLORATION
+
+    rng = np.random.default_rng(3)
+    q = rng.integers(0, 3, size=(12, 4)).astype(float)       # many ties between maxima
+    shard = make_shard(num_swimmers=300, epsilon=0.3, tie_break=tie_break)
+    dt, entries = 0.02, 0
+    for step in range(80):
+        shard.sense(cellular_samples(shard.sample_positions()), step, step * dt, dt, q)
+        entered = shard._entered
+        ids = shard.master.ids[entered]
+        u = random_streams.uniforms(shard.seed, STREAM_EXPLORATION, ids, step, 3)
+        expected = qlearning.epsilon_greedy(q, shard.state[entered], u[:, 0], u[:, 1], 0.3,
+                                            u[:, 2] if tie_break == "random" else None)
+        assert np.array_equal(shard.action[entered], expected), f"step {step}: actions differ from the rule"
+        control = shard.state_space.control_direction(expected, shard._last_target_direction[entered],
+                                                      shard.master.vorticity[entered])
+        assert np.array_equal(shard.master.control[entered], control), f"step {step}: ô of the new action"
+        entries += entered.size
+        shard.advance(dt)
+    assert entries > 300, f"expected many state entries, got {entries}"

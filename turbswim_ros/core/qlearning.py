@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
+import numba
 import numpy as np
 
 from .params import Parameter
@@ -59,25 +60,69 @@ PARAMETERS: tuple[Parameter, ...] = (
 )
 
 
+@numba.njit(cache=True, error_model="numpy")
+def choose_action(q: np.ndarray, state: int, explore_uniform: float, action_uniform: float,
+                  tie_uniform: float, epsilon: float, random_tie: bool) -> int:
+    """The ε-greedy action of one decision in ``state``: the rule of :func:`epsilon_greedy`, one row.
+
+    The single implementation of the rule: :func:`epsilon_greedy` and
+    :func:`greedy_actions` loop over it, and the sense kernel
+    (:func:`.sensing.sense_kernel`) calls it for each master entering a state,
+    so the shard and these functions cannot disagree. ``tie_uniform`` is read
+    only with ``random_tie``.
+    """
+    num_actions = q.shape[1]
+    if explore_uniform < epsilon:
+        return min(int(action_uniform * num_actions), num_actions - 1)
+    best = q[state, 0]
+    for a in range(1, num_actions):
+        best = max(best, q[state, a])
+    if not random_tie:
+        for a in range(num_actions):
+            if q[state, a] == best:
+                return a
+    count = 0
+    for a in range(num_actions):
+        count += q[state, a] == best
+    pick = min(int(tie_uniform * count), count - 1)   # the pick-th maximum in index order
+    for a in range(num_actions):
+        if q[state, a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return num_actions - 1  # not reached: Q is finite, so some entry equals the maximum
+
+
+@numba.njit(cache=True)
+def _choose_kernel(q, states, explore_uniform, action_uniform, tie_uniform, epsilon, random_tie, out):
+    for i in range(states.shape[0]):
+        out[i] = choose_action(q, states[i], explore_uniform[i], action_uniform[i],
+                               tie_uniform[i] if random_tie else 0.0, epsilon, random_tie)
+
+
+def _checked_states(q: np.ndarray, states: np.ndarray) -> np.ndarray:
+    states = np.ascontiguousarray(states, dtype=np.int64)
+    if states.size and (states.min() < 0 or states.max() >= q.shape[0]):
+        raise IndexError(f"states must lie in [0, {q.shape[0]}), got {states.min()}..{states.max()}")
+    return states
+
+
 def greedy_actions(q: np.ndarray, states: np.ndarray, tie_uniform: np.ndarray | None = None) -> np.ndarray:
     """argmax_a Q(s, a) for each state; ties to the lowest action index, or at random.
 
-    ``numpy.argmax`` returns the first maximum, so a Q matrix with all entries
+    Ties to the lowest index, as ``numpy.argmax``: a Q matrix with all entries
     equal (the zero initialisation) maps every state to action 0 = T̂, i.e. the
     smart swimmers start out naive. With ``tie_uniform`` (one uniform in
     [0, 1) per state to decide) the action is drawn uniformly among the
     maxima instead: ``floor(u · #maxima)``-th maximum in index order.
     """
-    q = np.asarray(q)
-    states = np.asarray(states, dtype=np.int64)
-    if tie_uniform is None:
-        control_map = np.argmax(q, axis=1).astype(np.int64)   # S entries, then one gather
-        return control_map[states]
-    best = (q == q.max(axis=1, keepdims=True))[states]       # (count, A): the maxima of each row
-    counts = best.sum(axis=1)
-    pick = np.minimum((np.asarray(tie_uniform, dtype=np.float64) * counts).astype(np.int64), counts - 1)
-    rank = np.cumsum(best, axis=1) - 1                      # index of each maximum among the maxima
-    return np.argmax(best & (rank == pick[:, None]), axis=1).astype(np.int64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    states = _checked_states(q, states)
+    never = np.ones(states.shape)             # explore_uniform = 1 > ε = 0: always greedy
+    tie = never if tie_uniform is None else np.ascontiguousarray(tie_uniform, dtype=np.float64)
+    out = np.empty(states.shape, dtype=np.int64)
+    _choose_kernel(q, states, never, never, tie, 0.0, tie_uniform is not None, out)
+    return out
 
 
 def epsilon_greedy(q: np.ndarray, states: np.ndarray, explore_uniform: np.ndarray,
@@ -91,27 +136,25 @@ def epsilon_greedy(q: np.ndarray, states: np.ndarray, explore_uniform: np.ndarra
     action, with ties to the lowest index, or drawn with ``tie_uniform[i]``
     among the maxima when given (:func:`greedy_actions`). Uniforms lie in
     [0, 1) and come from the caller, so the same swimmer at the same step acts
-    the same way however the population is sharded.
+    the same way however the population is sharded. Each row is
+    :func:`choose_action`.
     """
-    q = np.asarray(q, dtype=np.float64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
     if q.ndim != 2:
         raise ValueError(f"Q must have shape (num_states, num_actions), got {q.shape}")
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon = {epsilon!r} is outside [0, 1]")
-    states = np.asarray(states, dtype=np.int64)
-    explore_uniform = np.asarray(explore_uniform, dtype=np.float64)
-    action_uniform = np.asarray(action_uniform, dtype=np.float64)
+    states = _checked_states(q, states)
+    explore_uniform = np.ascontiguousarray(explore_uniform, dtype=np.float64)
+    action_uniform = np.ascontiguousarray(action_uniform, dtype=np.float64)
     uniforms = [explore_uniform, action_uniform] + ([] if tie_uniform is None else [np.asarray(tie_uniform)])
     if any(u.shape != states.shape for u in uniforms):
         raise ValueError("states and the uniforms (explore, action[, tie]) must have the same shape, got "
                          f"{states.shape} and {[u.shape for u in uniforms]}")
-    num_actions = q.shape[1]
-    actions = greedy_actions(q, states, tie_uniform)
-    explore = np.flatnonzero(explore_uniform < epsilon)   # ε_g = 0.001: a handful per step
-    if explore.size:
-        actions[explore] = np.minimum((action_uniform[explore] * num_actions).astype(np.int64),
-                                      num_actions - 1)
-    return actions
+    tie = explore_uniform if tie_uniform is None else np.ascontiguousarray(tie_uniform, dtype=np.float64)
+    out = np.empty(states.shape, dtype=np.int64)
+    _choose_kernel(q, states, explore_uniform, action_uniform, tie, float(epsilon), tie_uniform is not None, out)
+    return out
 
 
 def bellman_update(q: np.ndarray, state: int, action: int, reward: float, next_state: int,

@@ -28,7 +28,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["RELEASE", "EXPLORATION", "stream_key", "uniforms", "unit_vectors"]
+__all__ = ["RELEASE", "EXPLORATION", "draw_state", "step_word", "stream_key", "stream_prefix", "uniform_at",
+           "uniforms", "unit_vectors"]
 
 #: Release geometry: target position, placement direction, initial p̂.
 RELEASE = 1
@@ -66,13 +67,25 @@ def _absorb(state, word):
     return _mix((state ^ word) + _GOLDEN)
 
 
+@numba.njit(cache=True, inline="always")
+def draw_state(prefix, swimmer_id, step_key):
+    """The hash state of one swimmer at one step, from :func:`stream_prefix` and :func:`step_word`."""
+    return _absorb(_absorb(prefix, swimmer_id), step_key)
+
+
+@numba.njit(cache=True, inline="always")
+def uniform_at(state, k):
+    """The ``k``-th uniform of a :func:`draw_state`: ``(absorb(state, k) >> 11) · 2^-53``."""
+    return np.float64(_absorb(state, np.uint64(k)) >> _S11) * _TWO_M53
+
+
 @numba.njit(cache=True)
-def _uniforms_kernel(prefix, ids, step_word, out):
-    """``out[i, k] = (absorb(absorb(absorb(prefix, id_i), step), k) >> 11) · 2^-53``."""
+def _uniforms_kernel(prefix, ids, step_key, out):
+    """``out[i, k] = uniform_at(draw_state(prefix, id_i, step), k)``."""
     for i in range(ids.shape[0]):
-        state = _absorb(_absorb(prefix, ids[i]), step_word)
+        state = draw_state(prefix, ids[i], step_key)
         for k in range(out.shape[1]):
-            out[i, k] = np.float64(_absorb(state, np.uint64(k)) >> _S11) * _TWO_M53
+            out[i, k] = uniform_at(state, k)
 
 
 def _word(value: int) -> np.uint64:
@@ -98,6 +111,16 @@ def _prefix(seed_word, stream_word):
     return _absorb(_mix(seed_word + _GOLDEN), stream_word)
 
 
+def stream_prefix(seed: int, stream: int) -> np.uint64:
+    """The hash state after ``seed`` and ``stream``: what a kernel drawing in one stream starts from."""
+    return np.uint64(_prefix(_word(seed), _word(stream)))
+
+
+def step_word(step: int) -> np.uint64:
+    """``step`` as the hash absorbs it (modulo 2^64, so ``-1`` is allowed)."""
+    return _word(step)
+
+
 def uniforms(seed: int, stream: int, swimmer_ids: np.ndarray, step: int, count: int) -> np.ndarray:
     """``count`` uniform numbers in ``[0, 1)`` per swimmer: shape ``(len(swimmer_ids), count)``.
 
@@ -108,7 +131,7 @@ def uniforms(seed: int, stream: int, swimmer_ids: np.ndarray, step: int, count: 
         raise ValueError(f"count must be >= 0, got {count}")
     ids = _ids_as_words(swimmer_ids)
     out = np.empty((ids.shape[0], int(count)), dtype=np.float64)
-    _uniforms_kernel(np.uint64(_prefix(_word(seed), _word(stream))), ids, _word(step), out)
+    _uniforms_kernel(stream_prefix(seed, stream), ids, step_word(step), out)
     return out
 
 

@@ -4,7 +4,7 @@
 swimmers of a shard); :class:`PopulationArrays` is the same arrays as one named
 bundle for the numba kernels; :func:`sense_kernel` computes everything a sense
 step needs per master (T̂, arrival, state, flags, adversarial reward, slave
-re-initialisation) and per naive swimmer in one pass; :func:`copy_rows`
+re-initialisation, the new ε-greedy action) and per naive swimmer in one pass; :func:`copy_rows`
 re-initialises slaves to their masters. Split from :mod:`.shard`, which owns
 the protocol (what a shard does per iteration, releases, actions, control).
 """
@@ -18,13 +18,18 @@ import numpy as np
 
 from . import swimmers
 from .geometry import dimension_tag, separation_one
+from .qlearning import choose_action
+from .random_streams import draw_state, uniform_at
 from .states import control_row, state_row
 
-__all__ = ["ARRIVED", "CHANGED", "CHOOSE", "TERMINAL", "Population", "PopulationArrays", "SenseConstants",
-           "SenseOutput", "control_of_rows", "copy_rows", "sense_kernel"]
+__all__ = ["ARRIVED", "CHANGED", "CHOOSE", "TERMINAL", "FIXED_ACTION", "EPSILON_GREEDY", "EPSILON_GREEDY_RANDOM_TIE",
+           "Policy", "Population", "PopulationArrays", "SenseConstants", "SenseOutput", "copy_rows", "sense_kernel"]
 
 # Per-master flags of one sense pass (:func:`sense_kernel`).
 ARRIVED, CHANGED, TERMINAL, CHOOSE = 1, 2, 4, 8
+# How a master entering a state picks its action (:attr:`Policy.mode`): action 0 (T̂; the controllers
+# other than adversarial_q, whose ô comes later), or ε-greedy on Q with ties to the lowest index or drawn.
+FIXED_ACTION, EPSILON_GREEDY, EPSILON_GREEDY_RANDOM_TIE = 0, 1, 2
 
 
 class PopulationArrays(NamedTuple):
@@ -58,6 +63,25 @@ class SenseConstants(NamedTuple):
     terminal_update: bool
 
 
+class Policy(NamedTuple):
+    """The action rule of a sense pass for the masters that enter a state (flag :data:`CHOOSE`).
+
+    ``q``: the shared Q matrix as it stood before this iteration's update;
+    ``prefix``, ``step_key``: the exploration stream's hash state and the
+    iteration (:func:`.random_streams.stream_prefix`, :func:`.random_streams.step_word`),
+    so master ``id`` draws ``uniform_at(draw_state(prefix, id, step_key), k)``
+    for k = 0 (explore?), 1 (which action), 2 (which maximum, random ties);
+    ``mode``: :data:`FIXED_ACTION`, :data:`EPSILON_GREEDY` or
+    :data:`EPSILON_GREEDY_RANDOM_TIE`.
+    """
+
+    q: np.ndarray
+    prefix: np.uint64
+    step_key: np.uint64
+    epsilon: float
+    mode: int
+
+
 class SenseOutput(NamedTuple):
     """Per-master results of a sense pass (written by :func:`sense_kernel`), and the naive arrivals."""
 
@@ -70,13 +94,16 @@ class SenseOutput(NamedTuple):
     observed_direction: np.ndarray
     observed_velocity: np.ndarray
     observed_vorticity: np.ndarray
+    distance: np.ndarray          # |X − X_T| (minimum image) at sensing
+    previous_action: np.ndarray   # the action each master held before this pass (what a transition records)
 
     @classmethod
     def empty(cls, count: int, dim: int, n_omega: int) -> "SenseOutput":
         vector = (count, dim)
         return cls(np.empty(vector), np.empty(count, dtype=np.int64), np.empty(count),
                    np.empty(count, dtype=np.uint8), np.empty(count, dtype=np.bool_), np.empty(vector),
-                   np.empty(vector), np.empty(vector), np.empty((count, n_omega)))
+                   np.empty(vector), np.empty(vector), np.empty((count, n_omega)), np.empty(count),
+                   np.empty(count, dtype=np.int64))
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -120,9 +147,20 @@ def copy_rows(to: PopulationArrays, source: PopulationArrays, rows: np.ndarray, 
         _copy_row(to, source, i, dims)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _new_action(q, prefix, step_key, epsilon, mode, swimmer_id, state):
+    """The action of a master entering ``state`` (:class:`Policy`): its draws of this iteration, ε-greedy."""
+    if mode == FIXED_ACTION:
+        return 0
+    draws = draw_state(prefix, swimmer_id, step_key)
+    random_tie = mode == EPSILON_GREEDY_RANDOM_TIE
+    return choose_action(q, state, uniform_at(draws, 0), uniform_at(draws, 1),
+                         uniform_at(draws, 2) if random_tie else 0.0, epsilon, random_tie)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vorticity, state, action,
-                  constants, out, dims):
+                 ids, policy, constants, out, dims):
     """Everything :meth:`SwimmerShard.sense` computes per swimmer, in one pass over the shard.
 
     ``master``, ``slave``, ``naive``: :class:`PopulationArrays`, the masters'
@@ -149,7 +187,8 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
     slave_position, _, slave_target, _, _, _, _, slave_control, slave_velocity, slave_vorticity = slave
     naive_position, _, naive_target, _, _, _, naive_frozen, naive_control, _, _ = naive
     (target_direction, next_state, reward, flags, naive_arrived, observed_position, observed_direction,
-     observed_velocity, observed_vorticity) = out
+     observed_velocity, observed_vorticity, observed_distance, previous_action) = out
+    q, prefix, step_key, epsilon, mode = policy
     for i in range(master_position.shape[0]):
         for k in range(dim):
             observed_position[i, k] = master_position[i, k]
@@ -160,6 +199,7 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
 
         d0, d1, d2, distance = separation_one(master_position, master_target, i, length, dims)
         _store_direction(d0, d1, d2, distance, target_direction, i, dims)
+        observed_distance[i] = distance
         arrived = distance < target_radius and not master_frozen[i]
         new_state = state_row(master_vorticity, master_direction, target_direction, i,
                               omega0, omega1, tolerance, dims)
@@ -185,6 +225,9 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
                 slave_velocity[i, k] = slave_sampled_velocity[i, k]
             for k in range(n_omega):
                 slave_vorticity[i, k] = slave_sampled_vorticity[i, k]
+        previous_action[i] = action[i]
+        if choose:
+            action[i] = _new_action(q, prefix, step_key, epsilon, mode, ids[i], new_state)
         control_row(action[i], target_direction, master_vorticity, i, tolerance, master_control, i, dims)
 
         n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length, dims)
@@ -193,11 +236,6 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
     copy_rows(slave, master, np.flatnonzero(flags & CHANGED), dims)
 
 
-@numba.njit(cache=True, error_model="numpy")
-def control_of_rows(rows, action, target_direction, vorticity, tolerance, control, dims):
-    """ô of the (new) actions of the given rows, in place."""
-    for r in rows:
-        control_row(action[r], target_direction, vorticity, r, tolerance, control, r, dims)
 
 
 class Population:

@@ -33,12 +33,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import random_streams, swimmers
-from .geometry import dimension_tag, torus_distance
+from .geometry import dimension_tag
 from .params import Parameter, ParameterError, ParameterSet
-from .qlearning import StateChanges, epsilon_greedy
+from .qlearning import StateChanges
 from .states import StateSpace
-from .sensing import (ARRIVED, CHANGED, CHOOSE, TERMINAL, Population, SenseConstants, SenseOutput,
-                      control_of_rows, sense_kernel)
+from .sensing import (ARRIVED, CHANGED, CHOOSE, EPSILON_GREEDY, EPSILON_GREEDY_RANDOM_TIE, FIXED_ACTION,
+                      TERMINAL, Policy, Population, SenseConstants, SenseOutput, sense_kernel)
 from .statistics import MASTER, NAIVE
 from .compensation import compensating_directions
 from .surfing import surfing_directions
@@ -53,6 +53,7 @@ STREAM_MASTER_RELEASE = random_streams.stream_key(random_streams.RELEASE, MASTER
 STREAM_NAIVE_RELEASE = random_streams.stream_key(random_streams.RELEASE, NAIVE)
 STREAM_EXPLORATION = random_streams.stream_key(random_streams.EXPLORATION, MASTER)
 INITIAL_STEP = -1  # the key of the draws made before the first iteration
+_NO_Q = np.zeros((1, 1))  # the Q of a sense pass whose controller does not read one
 
 
 PARAMETERS = (
@@ -209,6 +210,7 @@ class SwimmerShard:
         self._constants = SenseConstants(*state_space.sensing_constants(self.omega_rms), self.length,
                                           self.target_radius, bool(self.params.terminal_update))
         self._dims = dimension_tag(dim)
+        self._exploration_prefix = random_streams.stream_prefix(self.seed, STREAM_EXPLORATION)
 
         bounds = shard_bounds(self.params.num_swimmers, num_shards)
         ids = np.arange(bounds[shard_id], bounds[shard_id + 1], dtype=np.uint64)
@@ -268,7 +270,8 @@ class SwimmerShard:
 
         out = SenseOutput.empty(count, dim, n_omega)
         sense_kernel(master.arrays, slave.arrays, naive.arrays, slave_rows[:, :dim], slave_rows[:, dim:end],
-                      self.state, self.action, self._constants, out, self._dims)
+                     self.state, self.action, master.ids, self._policy(q, step), self._constants, out,
+                     self._dims)
         target_direction, next_state, reward, flags, naive_arrived = out[:5]
 
         arrived_master = np.flatnonzero(flags & ARRIVED)
@@ -276,24 +279,18 @@ class SwimmerShard:
         arrivals = self._arrivals(time, arrived_master, arrived_naive)
         reported = np.flatnonzero(flags & (CHANGED | TERMINAL))
         state_changes = StateChanges(step=step, swimmer_id=master.ids[reported],
-                                     previous_state=self.state[reported], action=self.action[reported],
+                                     previous_state=self.state[reported], action=out.previous_action[reported],
                                      next_state=next_state[reported], reward=reward[reported],
                                      terminal=(flags[reported] & TERMINAL) != 0)
         self.state = next_state
-        # New actions on a state change and for masters sensed for the first time.
-        choose = np.flatnonzero(flags & CHOOSE)
-        self._entered = choose                  # an external controller's action is recorded for these
-        if choose.size:
-            self.action[choose] = self._choose_actions(next_state[choose], master.ids[choose], step, q)
-            control_of_rows(choose, self.action, target_direction, master.vorticity,
-                             self._constants.tolerance, master.control, self._dims)
+        # Masters that entered a state (a change, or sensed first after a release) have their new
+        # action from the kernel; an external controller's action is recorded for these.
+        self._entered = np.flatnonzero(flags & CHOOSE)
         self._last_target_direction = target_direction
         gradient = samples[:count, end:].reshape(count, dim, dim) if width > end else None
         observation = Observation(step, time, master.ids, out.observed_position, out.observed_direction,
                                   target_direction, out.observed_velocity, out.observed_vorticity,
-                                  next_state.copy(),
-                                  torus_distance(out.observed_position, master.target, self.length),
-                                  self.scales(dt), gradient)
+                                  next_state.copy(), out.distance, self.scales(dt), gradient)
         if self.controller == "surfing":          # ô from the local gradient, every iteration
             rows = np.arange(count)
             self.apply_control(rows, np.full(count, -1), surfing_directions(
@@ -391,15 +388,18 @@ class SwimmerShard:
                                   self.naive.release_time[arrived_naive]])
         return Arrivals(ids, population, release, np.full(len(ids), float(time)))
 
-    def _choose_actions(self, states: np.ndarray, ids: np.ndarray, step: int,
-                        q: np.ndarray | None) -> np.ndarray:
+    def _policy(self, q: np.ndarray | None, step: int) -> Policy:
+        """How the sense kernel picks the actions of masters entering a state at ``step``."""
         if self.controller != "adversarial_q":
-            return np.zeros(len(states), dtype=np.int64)
+            return Policy(_NO_Q, np.uint64(0), np.uint64(0), 0.0, FIXED_ACTION)
         if q is None:
             raise ValueError("the adversarial_q controller needs the shared Q matrix")
-        tie = self.tie_break == "random"
-        u = random_streams.uniforms(self.seed, STREAM_EXPLORATION, ids, step, 3 if tie else 2)
-        return epsilon_greedy(q, states, u[:, 0], u[:, 1], self.epsilon, u[:, 2] if tie else None)
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        if q.shape != (self.state_space.num_states, self.state_space.num_actions):
+            raise ValueError(f"Q must have shape {(self.state_space.num_states, self.state_space.num_actions)}, "
+                             f"got {q.shape}")
+        mode = EPSILON_GREEDY_RANDOM_TIE if self.tie_break == "random" else EPSILON_GREEDY
+        return Policy(q, self._exploration_prefix, random_streams.step_word(step), self.epsilon, mode)
 
     def _release(self, pop: Population, mask: np.ndarray, stream: int, step: int,
                  release_time: float) -> None:
