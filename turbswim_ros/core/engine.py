@@ -231,7 +231,8 @@ class Engine:
         if start.step % self.run_params.diagnostics_interval == 0:
             self.flow_diagnostics.append({"step": start.step, **self.flow.diagnostics()})
             watch.lap("diagnostics")
-        samples = self.flow_side.sample(np.concatenate([s.sample_positions() for s in self.shards]))
+        positions = [s.sample_positions() for s in self.shards]
+        samples = self.flow_side.sample(positions[0] if len(positions) == 1 else np.concatenate(positions))
         q_before = self.learner.q.copy()          # the Q of iterations < n
         watch.lap("sampling")
         offset, reports, batches, joiner = 0, [], [], self.learner_side.arrivals

@@ -85,7 +85,7 @@ class ArrivalLog:
                                       np.asarray(release_time, np.float64),
                                       np.asarray(arrival_time, np.float64))
         swimmer_id, population, release_time, arrival_time = (np.ravel(c) for c in columns)
-        if not np.all(np.isin(population, ARRIVING_POPULATIONS)):
+        if not np.all((population == MASTER) | (population == NAIVE)):     # ARRIVING_POPULATIONS
             raise ValueError(f"arrival populations must be {MASTER} (smart) or {NAIVE} (naive); "
                              "slaves never arrive in the statistics")
         if np.any(arrival_time < release_time):
