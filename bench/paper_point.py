@@ -14,7 +14,12 @@ per-block mean. Ends with ``ratio: <flow step / whole iteration>`` (target
 this rate).
 
     python bench/paper_point.py [--steps 200] [--repeats 3] [--warmup 20] [--speed 1.0] [--reorientation 0.5]
-        [--no-spinup]
+        [--no-spinup] [--share K]
+
+``--share K`` then runs the first K points of the grid's seed (B̃ by B̃, Ṽ_s by
+Ṽ_s) on one DNS, as ``sweep.points_per_process: K`` runs them, each logged as a
+sweep point, and ends instead with ``ratio: <a point alone / a point on the
+shared DNS>`` (per iteration, same run) and the projected wall time of a point there.
 
 ``--no-spinup`` starts from the flow section's initial condition instead of
 the cached spun-up flow (the first run spins it up once: ≈ 1 min): the cost
@@ -81,6 +86,9 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--reorientation", type=float, default=0.5, help="B̃ of the point")
     parser.add_argument("--no-spinup", action="store_true", help="start from the initial condition")
     parser.add_argument("--log-level", choices=("full", "study"), help="override the preset's graph.log_level")
+    parser.add_argument("--share", type=int, default=1, metavar="K",
+                        help="also run K points of the grid's seed on one DNS (sweep.points_per_process) and "
+                             "end with the cost of a point alone over its cost there")
     args = parser.parse_args(argv)
 
     sweep = read_sweep_file(ROOT / "config" / "sweep_paper.yaml")
@@ -115,8 +123,50 @@ def main(argv: list[str] | None = None) -> float:
           f"≈ {iterations * whole / 60:.1f} min of wall time at this rate (graph.log_level "
           f"{policy.level})")
     ratio = median["flow step"] / whole
+    if args.share > 1:
+        print(f"flow step / whole iteration of the point alone: {ratio:.3f}")
+        shared = shared_point_cost(sweep, args, config)
+        print(f"a point alone {1e3 * whole:.3f} ms/iteration, on a DNS shared by {args.share}: "
+              f"{1e3 * shared:.3f} ms/iteration a point ≈ {iterations * shared / 60:.1f} min a point")
+        ratio = whole / shared
     print(f"ratio: {ratio:.3f}")
     return ratio
+
+
+def shared_point_cost(sweep, args: argparse.Namespace, config: dict) -> float:
+    """Seconds per iteration a point of ``args.share`` points of one seed costs on one DNS, logging as a sweep
+    point (median of ``args.repeats`` blocks; :class:`~turbswim_ros.core.flow_sharing.SharedFlowEngines`)."""
+    from contextlib import ExitStack
+
+    from turbswim_ros.core.flow_sharing import SharedFlowEngines
+
+    variant = next(iter(sweep.variants))
+    grid = [Point(variant, vs, b, 1) for b in sweep.settings["reorientation_ratios"]
+            for vs in sweep.settings["swim_speed_ratios"]][: args.share]
+    configs = []
+    for point in grid:
+        c = sweep.point_config(point)
+        c["run"], c["graph"] = dict(config["run"]), dict(config.get("graph") or {})
+        configs.append(c)
+    group = SharedFlowEngines(configs)
+    print(f"{len(grid)} points on one DNS: " + ", ".join(p.name for p in grid), flush=True)
+    with tempfile.TemporaryDirectory() as folder, ExitStack() as stack:
+        recorders = [stack.enter_context(EngineRecorder(
+            Path(folder) / f"{k}.mcap", engine, policy=replace(LoggingPolicy.for_engine(engine),
+                                                               swimmer_states_interval=sweep.settings[
+                                                                   "swimmer_state_interval"])))
+            for k, engine in enumerate(group.engines)]
+
+        def timed(steps: int) -> float:
+            start = time.perf_counter()
+            for _ in range(steps):
+                for recorder, record in zip(recorders, group.step()):
+                    recorder.record(record)
+            return (time.perf_counter() - start) / steps
+
+        timed(args.warmup)
+        per_iteration = statistics.median(timed(args.steps) for _ in range(args.repeats))
+    return per_iteration / len(grid)
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ a fix of the report code; nothing is rerun) and aggregates. ``evaluate`` runs ea
 trained point's policy frozen on fresh seeds (:mod:`turbswim_ros.sweep.evaluation`;
 resumable) and writes ``evaluation_table.md``. ``compare`` checks two
 sweep folders point by point and per (Ṽ_s, B̃) with their intervals
-(:mod:`turbswim_ros.sweep.compare`) and exits 1 when something differs. (``point FOLDER`` is the
-per-point process a sweep task starts.)
+(:mod:`turbswim_ros.sweep.compare`) and exits 1 when something differs. (``point FOLDER...`` is the
+process a sweep task starts: one point, or several on one DNS.)
 
 Exit status: 0 done, 1 a point failed (``compare``: something differs), 2 invalid sweep file or
 cluster options, 130 interrupted.
@@ -94,17 +94,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     summ.add_argument("file", help="sweep YAML file")
     lst = commands.add_parser("list", help="the points of a sweep file and whether each is done")
     lst.add_argument("file")
-    point = commands.add_parser("point", help="internal: run one prepared point folder (started by run)")
-    point.add_argument("folder")
+    point = commands.add_parser("point", help="internal: run prepared point folders, several on one DNS "
+                                "(started by run)")
+    point.add_argument("folder", nargs="+")
     args = parser.parse_args(argv)
 
     if args.command == "point":
         try:   # a SIGINT may come while the engine is still being imported
-            from ..sweep.point import run_point
+            from ..sweep.point import run_points
 
-            return run_point(args.folder)
+            return run_points(args.folder)
         except KeyboardInterrupt:
-            print(f"point {args.folder}: interrupted before it started; no completed marker written",
+            print(f"point {' '.join(args.folder)}: interrupted before it started; no completed marker written",
                   file=sys.stderr)
             return 130
     from ..sweep.grid import read_sweep_file

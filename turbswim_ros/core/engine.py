@@ -223,8 +223,12 @@ class Engine:
         return RunProgress(self.step_index, self.flow.time, self.start_time, self.tau_omega,
                            self.run_params.duration, self.arrivals)
 
-    def step(self) -> StepRecord:
-        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`)."""
+    def step(self, *, advance_flow: bool = True) -> StepRecord:
+        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`).
+
+        ``advance_flow=False`` stops before the DNS step: the caller advances the flow
+        (:class:`.flow_sharing.SharedFlowEngines`, several runs on one DNS) before the next call.
+        """
         watch = self.stopwatch
         watch.start()
         start = self.flow_side.begin()
@@ -262,8 +266,9 @@ class Engine:
         for s in self.shards:
             s.advance(start.dt)
         watch.lap("advance")
-        self.flow_side.advance()
-        watch.lap("flow step")
+        if advance_flow:
+            self.flow_side.advance()
+            watch.lap("flow step")
         return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
                           result.final, tuple(reports), tuple(batches))
 

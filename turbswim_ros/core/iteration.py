@@ -126,6 +126,19 @@ class FlowSide:
         if not self.current.final:
             self.dt = self.flow.cfl_dt()
 
+    def follow(self, leader: "FlowSide") -> None:
+        """End iteration ``step`` on a flow that ``leader`` (same flow, same iteration) has just advanced.
+
+        What :meth:`advance` does, without stepping the DNS again: the flow is shared
+        (:class:`.flow_sharing.SharedFlowEngines`), so ``dt_{n+1}`` is the leader's.
+        """
+        if self.current is None or self.current.step != self.step:
+            raise ProtocolError(f"advance before begin of iteration {self.step}")
+        if leader.flow is not self.flow or leader.step != self.step + 1 or leader.current != self.current:
+            raise ProtocolError(f"iteration {self.step}: the leader is not the same flow one iteration on")
+        self.step += 1
+        self.dt = leader.dt
+
 
 @dataclass(frozen=True)
 class ShardReport:

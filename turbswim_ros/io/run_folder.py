@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from .records import plain
 
@@ -95,6 +95,42 @@ def record_engine_run(folder: Path, engine: Any, *, policy: Any = None, steps: i
         raise
     write_engine_run(folder, engine)
     return log_path
+
+
+def record_shared_flow_runs(folders: Sequence[Path], group: Any, *, policies: Sequence[Any] | None = None,
+                            steps: int | None = None, progress_every: int = 500) -> list[Path]:
+    """:func:`record_engine_run` for the runs of a :class:`~turbswim_ros.core.flow_sharing.SharedFlowEngines`.
+
+    Run ``k`` is logged to ``folders[k]/run.mcap`` (policy ``policies[k]``, default its
+    engine's) and its run folder written beside it, exactly as if it had run alone. On
+    Ctrl-C every log is finished (readable) and the ``KeyboardInterrupt`` goes on.
+    """
+    from contextlib import ExitStack
+
+    from .engine_log import EngineRecorder
+
+    paths = [Path(folder) / "run.mcap" for folder in folders]
+    policies = [None] * len(paths) if policies is None else list(policies)
+    if not len(paths) == len(policies) == len(group.engines):
+        raise ValueError(f"{len(group.engines)} runs need as many folders and policies, "
+                         f"got {len(paths)} and {len(policies)}")
+    with ExitStack() as recorders:
+        opened = []
+        for path, engine, policy in zip(paths, group.engines, policies):
+            try:
+                opened.append(recorders.enter_context(EngineRecorder(path, engine, policy=policy)))
+            except OSError as exc:          # name the log that could not be opened
+                exc.filename = exc.filename or str(path)
+                raise
+
+        def record(records: list[Any]) -> None:
+            for recorder, step_record in zip(opened, records):
+                recorder.record(step_record)
+
+        group.run(steps=steps, progress_every=progress_every, on_step=record)
+    for folder, engine in zip(folders, group.engines):
+        write_engine_run(Path(folder), engine)
+    return paths
 
 
 def write_engine_run(folder: Path, engine: Any) -> None:

@@ -9,6 +9,7 @@ is beyond chance, several seeds of each. A sweep file names that grid::
       output: runs/sweeps
       runner: engine               # engine (in-process) | graph (ROS 2 node graph)
       processes: 2                 # points at once on this machine (0: one per core)
+      points_per_process: 1        # engine points of one seed on one DNS (results unchanged)
       swim_speed_ratios: [0.5, 1.0, 2.0]     # Ṽ_s = V_s/u_rms
       reorientation_ratios: [0.5, 2.0]       # B̃ = B/τ_Ω
       seeds: [1, 2, 3]
@@ -60,6 +61,10 @@ SWEEP_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("processes", 0, "worker processes of the embedded Dask LocalCluster, i.e. points run at the "
               "same time (0: one per core; never more than the points to run; --processes overrides)",
               kind="int", low=0),
+    Parameter("points_per_process", 1, "engine points that share a flow (same seed: the whole (Ṽ_s, B̃) grid "
+              "of one seed) run in one process on one DNS, up to this many: each point's results are bitwise "
+              "those of a process of its own, at a fraction of the cost (core/flow_sharing.py)",
+              kind="int", low=1),
     Parameter("swim_speed_ratios", [1.0], "Ṽ_s = V_s/u_rms values of the grid", kind="float_list",
               low=0.0, low_open=True),
     Parameter("reorientation_ratios", [0.5], "B̃ = B/τ_Ω values of the grid", kind="float_list",
@@ -204,6 +209,30 @@ class Sweep:
         return float(vs), float(b)
 
 
+def share_groups(sweep: "Sweep", points: list[Point]) -> list[list[Point]]:
+    """``points`` in groups that run in one process on one DNS, in the sweep's order.
+
+    Engine points whose run files share their flow
+    (:func:`~turbswim_ros.core.flow_sharing.flow_key`) go together, at most
+    ``sweep.points_per_process`` a group; graph points, and every point with
+    ``points_per_process: 1``, form groups of one.
+    """
+    size = int(sweep.settings["points_per_process"])
+    if size <= 1 or sweep.settings["runner"] != "engine":
+        return [[p] for p in points]
+    from ..core.flow_sharing import flow_key
+
+    by_flow: dict[str, list[list[Point]]] = {}
+    groups: list[list[Point]] = []
+    for point in points:
+        chain = by_flow.setdefault(flow_key(sweep.point_config(point)), [])
+        if not chain or len(chain[-1]) >= size:
+            chain.append([])
+            groups.append(chain[-1])
+        chain[-1].append(point)
+    return groups
+
+
 def config_hash(config: Mapping[str, Any]) -> str:
     """A digest of what determines a point's results (not where its files go)."""
     physics = copy.deepcopy(dict(config))
@@ -302,4 +331,5 @@ def read_sweep_file(path: str | Path) -> Sweep:
 
 
 __all__ = ["DEFAULT_VARIANT", "RUNNERS", "SWEEP_PARAMETERS", "Point", "Sweep", "config_hash", "load_sweep",
+           "share_groups",
            "read_sweep_file", "resolve_settings", "validate_point_config"]

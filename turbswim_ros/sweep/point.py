@@ -276,49 +276,74 @@ def run_point(folder: str | Path, *, python: str = sys.executable, out: TextIO =
     --config point.yaml``, whose run folder is ``<point>/graph``. Either way the summary and the
     completed marker are written here, from the MCAP log. A SIGINT stops the run without a marker.
     """
+    return run_points([folder], python=python, out=out)
+
+
+def run_points(folders: list[str | Path], *, python: str = sys.executable, out: TextIO = sys.stderr) -> int:
+    """Run the prepared points in ``folders`` to completion in this process; 0 when all are done.
+
+    One folder: :func:`run_point`. Several: engine points that share their
+    flow (:func:`~turbswim_ros.core.flow_sharing.flow_key`; the sweep groups
+    them so, ``sweep.points_per_process``), run on one DNS by
+    :class:`~turbswim_ros.core.flow_sharing.SharedFlowEngines` — each logged,
+    summarised and marked as if it had run alone, and bitwise the same run.
+    A SIGINT stops them all without markers.
+    """
     signal.signal(signal.SIGINT, signal.default_int_handler)   # even if the worker ignores SIGINT
     die_with_parent(_interrupt)      # a worker that dies stops its point like a Ctrl-C
-    folder = Path(folder)
-    meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
+    folders = [Path(folder) for folder in folders]
+    metas = [json.loads((folder / META_FILE).read_text(encoding="utf-8")) for folder in folders]
     started = wallclock.perf_counter()
     from ..core.run_file import load_run_file
 
-    config = load_run_file(folder / POINT_FILE).engine_config()
+    configs = [load_run_file(folder / POINT_FILE).engine_config() for folder in folders]
     say = lambda text: print(text, file=out, flush=True)  # noqa: E731
+    names = ", ".join(meta["name"] for meta in metas)
+    if len(folders) > 1 and any(meta["runner"] != "engine" for meta in metas):
+        say(f"points {names}: only engine points share one process; run graph points one by one")
+        return 2
     try:
-        ensure_flow(config, say)
-        if meta["runner"] == "engine":
-            log_path = _run_engine(folder, config, meta, out)
+        ensure_flow(configs[0], say)
+        if metas[0]["runner"] == "engine":
+            log_paths = _run_engines(folders, configs, metas, out)
         else:
-            log_path = _run_graph(folder, meta, python, out)
+            log_path = _run_graph(folders[0], metas[0], python, out)
             if log_path is None:
                 return 1
+            log_paths = [log_path]
     except KeyboardInterrupt:
-        say(f"point {meta['name']}: interrupted; no completed marker written")
+        say(f"point{'s' if len(folders) > 1 else ''} {names}: interrupted; no completed marker written")
         return INTERRUPTED
     ran_on = {"host": os.uname().nodename, "worker": os.environ.get(WORKER_ENV, "")}
-    marker = finish_point(folder, log_path, meta, wallclock.perf_counter() - started, ran_on)
-    say(f"point {meta['name']}: completed in {marker['wall_s']:.1f} s")
+    if len(folders) > 1:
+        ran_on["shared_flow"] = [meta["name"] for meta in metas]   # one DNS for these points
+    for folder, log_path, meta in zip(folders, log_paths, metas):
+        marker = finish_point(folder, log_path, meta, wallclock.perf_counter() - started, ran_on)
+        say(f"point {meta['name']}: completed in {marker['wall_s']:.1f} s")
     return 0
 
 
-def _run_engine(folder: Path, config: Mapping[str, Any], meta: Mapping[str, Any], out: TextIO) -> Path:
+def _run_engines(folders: list[Path], configs: list[Mapping[str, Any]], metas: list[Mapping[str, Any]],
+                 out: TextIO) -> list[Path]:
+    """The engine points of ``folders``, on one DNS (one point: a group of one)."""
     from dataclasses import replace
 
-    from ..core.engine import Engine
+    from ..core.flow_sharing import SharedFlowEngines
     from ..core.progress import ProgressPrinter
     from ..io.log_policy import LoggingPolicy
-    from ..io.run_folder import record_engine_run
+    from ..io.run_folder import record_shared_flow_runs
 
-    printer, progress_file = ProgressPrinter(stream=out), ProgressFile(folder)
+    printer, files = ProgressPrinter(stream=out), [ProgressFile(folder) for folder in folders]
 
-    def progress(state) -> None:
-        printer(state)
-        progress_file(state)
+    def progress(index: int, state) -> None:
+        if index == 0:              # one line for the group: the runs share their clock
+            printer(state)
+        files[index](state)
 
-    engine = Engine(config, progress=progress, messages=lambda text: print(text, file=out, flush=True))
-    policy = replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=meta["swimmer_state_interval"])
-    return record_engine_run(folder, engine, policy=policy, progress_every=5000)
+    group = SharedFlowEngines(configs, progress=progress, messages=lambda text: print(text, file=out, flush=True))
+    policies = [replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=meta["swimmer_state_interval"])
+                for engine, meta in zip(group.engines, metas)]
+    return record_shared_flow_runs(folders, group, policies=policies, progress_every=5000)
 
 
 def _run_graph(folder: Path, meta: Mapping[str, Any], python: str, out: TextIO) -> Path | None:
@@ -354,4 +379,4 @@ def _run_graph(folder: Path, meta: Mapping[str, Any], python: str, out: TextIO) 
 
 __all__ = ["INTERRUPTED", "LOG_FILE", "MARKER", "META_FILE", "POINT_FILE", "PointJob", "cache_lock",
            "ensure_flow", "finish_point", "is_complete", "marker_wall", "measurement_fraction", "point_job",
-           "point_lock", "prepare_point", "run_point"]
+           "point_lock", "prepare_point", "run_point", "run_points"]

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any, Sequence, TextIO
 
 from .cluster import ClusterSpec, Connection, check_available, connect
-from .grid import Point, Sweep
+from .grid import Point, Sweep, share_groups
 from .point import (INTERRUPTED, LOG_FILE, MARKER, META_FILE, STOP_GRACE_S, PointJob, cache_lock, ensure_flow,
                     finish_point, is_complete, marker_wall, point_job, prepare_point, run_point)
 
@@ -182,9 +182,12 @@ class SweepRunner:
                  f"{len(pending)} to run, runner {self.sweep.settings['runner']}")
         seen: dict[str, _Started] = {}
         if pending and self._stop_signal is None:
-            jobs = [point_job(self.sweep, p) for p in pending]
+            jobs = [[point_job(self.sweep, p) for p in group] for group in share_groups(self.sweep, pending)]
+            if len(jobs) < len(pending):
+                self.say(f"{len(pending)} points in {len(jobs)} process(es): points of one flow share its DNS "
+                         f"(sweep.points_per_process = {self.sweep.settings['points_per_process']})")
             durations = [d for d in (marker_wall(self.sweep.point_folder(p)) for p in done) if d > 0]
-            with connect(self.spec, points=len(pending),
+            with connect(self.spec, points=len(jobs),
                          sweep_processes=self.sweep.settings["processes"]) as connection:
                 self.say(f"running on {connection.kind}; {connection.dashboard}")
                 self._drive(connection, jobs, durations, len(done), result, started, seen)
@@ -195,9 +198,10 @@ class SweepRunner:
                  f"{len(result.skipped)} skipped, {len(result.failed)} failed in {format_duration(result.wall_s)}")
         return result
 
-    def _drive(self, connection: Connection, jobs: list[PointJob], durations: list[float], done: int,
+    def _drive(self, connection: Connection, jobs: list[list[PointJob]], durations: list[float], done: int,
                result: SweepResult, started: float, seen: dict[str, _Started]) -> None:
-        """Submit the jobs, follow them to the end (or to a stop signal), report progress."""
+        """Submit the jobs (one task per group of points on one DNS), follow them to the end (or to a
+        stop signal), report progress."""
         from distributed import Event
         from distributed import wait as wait_for
 
@@ -210,9 +214,10 @@ class SweepRunner:
         events: queue.SimpleQueue = queue.SimpleQueue()
         client.subscribe_topic(topic, events.put)
         stop = Event(stop_name, client=client)
-        remaining = {client.submit(run_point_task, job, topic, stop_name, connection.threads, pure=False,
-                                   key=f"point-{job.name}-{token}", retries=self.spec.retries): job
-                     for job in jobs}
+        remaining = {client.submit(run_point_task, group, topic, stop_name, connection.threads, pure=False,
+                                   key=f"point-{'+'.join(job.name for job in group)}-{token}",
+                                   retries=self.spec.retries): group
+                     for group in jobs}
         running: dict[str, _Started] = {}
         last_report = 0.0
         while remaining and self._stop_signal is None:
@@ -223,7 +228,8 @@ class SweepRunner:
             now = wallclock.perf_counter()
             if now - last_report >= self.report_every_s:
                 last_report = now
-                self._report(connection, running, durations, done, len(remaining), result, now - started)
+                self._report(connection, running, durations, done, list(remaining.values()), result,
+                             now - started)
             wallclock.sleep(self.poll_s)
         if self._stop_signal is not None:
             self.say(f"stopping {len(running)} running point(s) (signal {self._stop_signal}); "
@@ -259,25 +265,27 @@ class SweepRunner:
                 self.say(f"{name} failed on {message['worker']} ({message['reason']}); "
                          f"Dask retries it up to {self.spec.retries} time(s)")
 
-    def _finished(self, future: Any, job: PointJob, running: dict[str, _Started], durations: list[float],
-                  result: SweepResult) -> None:
-        running.pop(job.name, None)
-        log = Path(job.folder) / LOG_FILE
+    def _finished(self, future: Any, group: list[PointJob], running: dict[str, _Started],
+                  durations: list[float], result: SweepResult) -> None:
+        names = [job.name for job in group]
+        for name in names:
+            running.pop(name, None)
+        log = Path(group[0].folder) / LOG_FILE
         if future.status == "finished":
             outcome = future.result()
             if outcome["status"] == "completed":
                 durations.append(outcome["wall_s"])
-                result.completed.append(job.name)
-                self.say(f"done {job.name} in {format_duration(outcome['wall_s'])} on {outcome['worker']}")
+                result.completed.extend(names)
+                self.say(f"done {', '.join(names)} in {format_duration(outcome['wall_s'])} on {outcome['worker']}")
                 return
             reason = f"{outcome['status']} on {outcome['worker']} without a stop of this sweep"
         else:
             reason = f"{type(future.exception()).__name__}: {future.exception()}"
-        result.failed.append(job.name)
-        self.say(f"FAILED {job.name}: {reason}" + ("" if str(log) in reason else f"; see {log}"))
+        result.failed.extend(names)
+        self.say(f"FAILED {', '.join(names)}: {reason}" + ("" if str(log) in reason else f"; see {log}"))
 
     def _report(self, connection: Connection, running: dict[str, _Started], durations: list[float],
-                done: int, remaining: int, result: SweepResult, elapsed: float) -> None:
+                done: int, remaining: list[list[PointJob]], result: SweepResult, elapsed: float) -> None:
         live = connection.workers()
         for name, started in list(running.items()) if live is not None else ():
             if started.worker not in live:
@@ -285,9 +293,10 @@ class SweepRunner:
                 self.say(f"worker {started.worker} lost while it ran {name}; Dask reruns it on another worker")
         workers = max(1, len(live or ()))
         now = wallclock.perf_counter()
-        waiting = max(0, remaining - len(running))
-        eta = estimate_remaining(durations, [(now - r.since, r.fraction) for r in running.values()], waiting,
-                                 workers)
+        waiting = max(0, sum(map(len, remaining)) - len(running))
+        processes = {r.pid: r for r in running.values()}   # a group of points on one DNS is one process
+        eta = estimate_remaining(durations, [(now - r.since, r.fraction) for r in processes.values()],
+                                 max(0, len(remaining) - len(processes)), workers)
         shown = [f"{name} {r.fraction:.0%}" for name, r in running.items() if r.fraction is not None]
         self.say(f"{done + len(result.completed)}/{len(self.sweep.points)} done, {len(running)} running"
                  f"{' (' + ', '.join(shown) + ')' if shown else ''}, {waiting} waiting, {len(result.failed)} "

@@ -1,10 +1,11 @@
 """The Dask task of one sweep point: run its process on this worker, watch it, report.
 
-:func:`run_point_task` is what the driver submits, once per point. On the
-worker it takes the point's lock (:func:`~.point.point_lock`; an earlier
-attempt's process may still be saving its log), cleans the folder, starts
-``python -m turbswim_ros.cli.sweep point FOLDER`` in its own session and
-waits for it, polling twice a second whether the point is still wanted:
+:func:`run_point_task` is what the driver submits, once per point (or per
+group of points on one DNS, ``sweep.points_per_process``). On the worker it
+takes the points' locks (:func:`~.point.point_lock`; an earlier attempt's
+process may still be saving its log), cleans the folders, starts
+``python -m turbswim_ros.cli.sweep point FOLDER...`` in its own session and
+waits for it, polling twice a second whether the points are still wanted:
 
 - the sweep's stop :class:`distributed.Event` is set (the driver got Ctrl-C or
   SIGTERM) — the point gets SIGINT, stops without a marker, and the task
@@ -31,12 +32,13 @@ import signal
 import subprocess
 import sys
 import time as wallclock
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 from ..lifetime import PARENT_ENV
 from .point import BASE_PYTHONPATH, INTERRUPTED, LOG_FILE, PROGRESS_FILE, STOP_GRACE_S, WORKER_ENV, PointJob, \
-    is_complete, point_lock, read_progress
+    is_complete, marker_wall, point_lock, read_progress
 
 POLL_S = 0.5
 SOURCE_ROOT = Path(__file__).resolve().parents[2]
@@ -110,42 +112,59 @@ def _relay_progress(folder: Path, reported: int | None, worker: Any, topic: str,
     return stamp
 
 
-def run_point_task(job: PointJob, topic: str, stop_event: str, threads: int = 1) -> dict[str, Any]:
-    """Run one point on this Dask worker; ``{"name", "status": completed|interrupted, ...}``.
+def run_point_task(jobs: PointJob | list[PointJob], topic: str, stop_event: str,
+                   threads: int = 1) -> dict[str, Any]:
+    """Run one point, or a group that shares its flow (one process, one DNS), on this Dask worker.
 
-    Raises :class:`PointFailed` when the point process ends without a marker
-    (for Dask's retries). See the module docstring.
+    Returns ``{"name", "names", "status": completed|interrupted, ...}``. A group's points are
+    locked in name order; those already completed (a retry after a late failure) are not redone.
+    Raises :class:`PointFailed` when the process ends without every marker (for Dask's
+    retries). See the module docstring.
     """
+    jobs = [jobs] if isinstance(jobs, PointJob) else sorted(jobs, key=lambda job: job.name)
     wanted = _Wanted(stop_event)
     worker, host = wanted.worker.address, os.uname().nodename
-    outcome = {"name": job.name, "worker": worker, "host": host}
+    outcome = {"name": jobs[0].name, "names": [job.name for job in jobs], "worker": worker, "host": host}
     if not wanted():
         return {**outcome, "status": "interrupted"}
-    with point_lock(job) as lock:
+    with ExitStack() as locks:
+        held = [locks.enter_context(point_lock(job)) for job in jobs]
         if not wanted():
             return {**outcome, "status": "interrupted"}
-        folder = job.prepare()
-        with open(folder / LOG_FILE, "w", encoding="utf-8") as log:
-            process = subprocess.Popen([sys.executable, "-m", "turbswim_ros.cli.sweep", "point", str(folder)],
-                                       stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        todo = [(job, lock) for job, lock in zip(jobs, held)
+                if len(jobs) == 1 or not is_complete(Path(job.folder), job.meta["config_hash"])]
+        if not todo:           # a retry after every marker was written
+            return {**outcome, "status": "completed", "wall_s": marker_wall(Path(jobs[0].folder))}
+        folders = [job.prepare() for job, _ in todo]
+        for folder in folders[1:]:
+            (folder / LOG_FILE).write_text(f"runs in one process with {folders[0].name} (one DNS): "
+                                           f"see {folders[0] / LOG_FILE}\n", encoding="utf-8")
+        with open(folders[0] / LOG_FILE, "w", encoding="utf-8") as log:
+            command = [sys.executable, "-m", "turbswim_ros.cli.sweep", "point", *map(str, folders)]
+            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                        env=point_env(threads, worker), start_new_session=True,
-                                       pass_fds=(lock.fileno(),))
+                                       pass_fds=tuple(lock.fileno() for _, lock in todo))
             started = wallclock.perf_counter()
-            wanted.worker.log_event(topic, {"event": "started", "name": job.name, "worker": worker,
-                                            "host": host, "pid": process.pid})
-            reported = None
+            for job, _ in todo:
+                wanted.worker.log_event(topic, {"event": "started", "name": job.name, "worker": worker,
+                                                "host": host, "pid": process.pid})
+            reported: dict[str, int | None] = {job.name: None for job, _ in todo}
             while process.poll() is None:
                 if not wanted():
                     _stop(process)
                     return {**outcome, "status": "interrupted"}
-                reported = _relay_progress(folder, reported, wanted.worker, topic, job.name)
+                for (job, _), folder in zip(todo, folders):
+                    reported[job.name] = _relay_progress(folder, reported[job.name], wanted.worker, topic,
+                                                         job.name)
                 wallclock.sleep(POLL_S)
     status = process.returncode
-    if status == 0 and is_complete(folder):
+    if status == 0 and all(is_complete(folder) for folder in folders):
         return {**outcome, "status": "completed", "wall_s": wallclock.perf_counter() - started}
     reason = "interrupted" if status in (INTERRUPTED, -signal.SIGINT) else f"exit status {status}"
-    wanted.worker.log_event(topic, {"event": "failed", "name": job.name, "worker": worker, "reason": reason})
-    raise PointFailed(f"point {job.name} failed on {worker} ({reason}); see {folder / LOG_FILE}")
+    for job, _ in todo:
+        wanted.worker.log_event(topic, {"event": "failed", "name": job.name, "worker": worker, "reason": reason})
+    names = ", ".join(job.name for job, _ in todo)
+    raise PointFailed(f"point {names} failed on {worker} ({reason}); see {folders[0] / LOG_FILE}")
 
 
 __all__ = ["PointFailed", "point_env", "run_point_task"]
