@@ -4,12 +4,15 @@
 #
 #   tools/env.sh python -P -m turbswim_ros.cli.sweep run docs/reproduction/sweeps/paper_grid.yaml
 #
-# 12 points × 1,000 τ_Ω at 256² with 10,000 + 10,000 swimmers, two at once.
+# 12 points × 1,000 τ_Ω at 256² with 10,000 + 10,000 swimmers. The points of one
+# seed swim in the same flow: up to 12 of them run in one process on one DNS
+# (points_per_process; each point bitwise what it is alone, core/flow_sharing.py).
 sweep:
   name: paper
   output: runs/sweeps
   runner: engine
-  processes: 2
+  processes: 1
+  points_per_process: 12
   swim_speed_ratios: [0.5, 1.0, 1.5, 2.0]
   reorientation_ratios: [0.25, 0.5, 2.0]
   seeds: [1]
