@@ -272,23 +272,44 @@ class Engine:
         return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
                           result.final, tuple(reports), tuple(batches))
 
+    def limit_steps(self, steps: int) -> None:
+        """End the run after ``steps`` more iterations instead of at ``run.duration``."""
+        self.flow_side.clock = RunClock(math.inf, max_steps=self.step_index + steps)
+
+    def report_progress(self) -> None:
+        """Tell :attr:`progress` (if any) where the run stands."""
+        if self.progress is not None:
+            self.progress(self.progress_state())
+
     def run(self, *, steps: int | None = None, progress_every: int = 500,
             on_step: Callable[[StepRecord], None] | None = None) -> None:
         """Run ``steps`` iterations, or until ``duration`` τ_Ω have elapsed (:class:`.iteration.RunClock`).
 
         ``on_step`` is called after each iteration (the recorder logs it there)."""
-        if steps is not None:
-            if steps < 1:
-                return
-            self.flow_side.clock = RunClock(math.inf, max_steps=self.step_index + steps)
-        done = 0
-        while True:
-            record = self.step()
-            done += 1
-            if on_step is not None:
-                on_step(record)
-            if self.progress is not None and (done % progress_every == 0 or record.final):
-                self.progress(self.progress_state())
-            if record.final:
-                break
+        run_iterations([self], self.step, lambda record: record.final, steps=steps,
+                       progress_every=progress_every, on_step=on_step)
+
+
+def run_iterations(engines: list[Engine], step: Callable[[], Any], is_final: Callable[[Any], bool], *,
+                   steps: int | None, progress_every: int, on_step: Callable[[Any], None] | None) -> None:
+    """The loop of :meth:`Engine.run` for ``engines`` stepped together by ``step`` (one engine, or the
+    runs on one DNS of :class:`.flow_sharing.SharedFlowEngines`): ``steps`` iterations or to the end,
+    ``on_step`` after each, every engine's progress every ``progress_every`` iterations and at the end."""
+    if steps is not None:
+        if steps < 1:
+            return
+        for engine in engines:
+            engine.limit_steps(steps)
+    done = 0
+    while True:
+        record = step()
+        done += 1
+        if on_step is not None:
+            on_step(record)
+        final = is_final(record)
+        if done % progress_every == 0 or final:
+            for engine in engines:
+                engine.report_progress()
+        if final:
+            break
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 from typing import Any, Callable, Mapping, Sequence
 
-from .engine import Engine, StepRecord
+from .engine import Engine, StepRecord, run_iterations
 from .params import ParameterError
 from .run_file import resolve_sections
 
@@ -99,22 +99,5 @@ class SharedFlowEngines:
     def run(self, *, steps: int | None = None, progress_every: int = 500,
             on_step: Callable[[list[StepRecord]], None] | None = None) -> None:
         """:meth:`.engine.Engine.run` for all runs: ``steps`` iterations or to their common end."""
-        from .iteration import RunClock
-
-        if steps is not None:
-            if steps < 1:
-                return
-            for engine in self.engines:
-                engine.flow_side.clock = RunClock(float("inf"), max_steps=engine.step_index + steps)
-        done = 0
-        while True:
-            records = self.step()
-            done += 1
-            if on_step is not None:
-                on_step(records)
-            if done % progress_every == 0 or records[0].final:
-                for engine in self.engines:
-                    if engine.progress is not None:
-                        engine.progress(engine.progress_state())
-            if records[0].final:
-                break
+        run_iterations(self.engines, self.step, lambda records: records[0].final, steps=steps,
+                       progress_every=progress_every, on_step=on_step)
