@@ -16,6 +16,7 @@ sweep:
   output: runs/sweeps
   runner: engine
   processes: 0                # one Dask worker process per core (--processes N overrides)
+  points_per_process: 12      # the 12 (Ṽ_s, B̃) points of a seed share one DNS: one process a seed
   swim_speed_ratios: [0.5, 1.0, 1.5, 2.0]
   reorientation_ratios: [0.25, 0.5, 2.0]
   seeds: [1, 2, 3]
