@@ -95,8 +95,11 @@ def grid(tmp: Path, cache: Path, **overrides) -> dict:
 
 
 def results(folder: Path) -> dict[str, object]:
+    """Result files and summary; not the summary's fields on the log file itself: its name, and the
+    recovery line, which counts chunks (closed after run.mcap_flush_interval of wall time)."""
     summary = json.loads((folder / "summary.json").read_text())
     summary.pop("file")
+    summary.pop("recovery")
     return {"arrivals": (folder / "arrivals.csv").read_bytes(), "q": (folder / "q_history.npz").read_bytes(),
             "summary": summary}
 

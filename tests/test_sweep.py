@@ -155,6 +155,7 @@ def test_one_point_with_one_seed_gives_identical_summaries(tmp_path):
             assert run_point(folder, out=log) == 0
         summary = json.loads((folder / "summary.json").read_text())
         summary.pop("file")   # the only field that names the folder
+        summary.pop("recovery")   # counts the log's chunks, closed after run.mcap_flush_interval of wall time
         summaries.append((summary, (folder / "arrivals.csv").read_bytes()))
     assert summaries[0][1] == summaries[1][1], "same seed, same point: the arrivals must be identical"
     assert summaries[0][0] == summaries[1][0], "same seed, same point: the summaries must be identical"
@@ -162,6 +163,7 @@ def test_one_point_with_one_seed_gives_identical_summaries(tmp_path):
     (folder / "summary.json").write_text("{}")             # lost, or made by older report code
     again = resummarize_point(folder)
     again.pop("file")
+    again.pop("recovery")
     assert json.loads(json.dumps(again)) == json.loads(json.dumps(summaries[1][0])), (
         "a summary made again from the log must equal the point's own")
     assert json.loads((folder / "summary.json").read_text())["smart"]["arrivals"] > 0

@@ -71,6 +71,7 @@ def results(folder: Path) -> dict[str, object]:
     """What must be bitwise equal between two runs of a point: result files and the summary."""
     summary = json.loads((folder / "summary.json").read_text())
     summary.pop("file")   # the only field naming the folder
+    summary.pop("recovery")   # counts the log's chunks, closed after run.mcap_flush_interval of wall time
     return {**{name: (folder / name).read_bytes() for name in RESULT_FILES}, "summary": summary}
 
 
