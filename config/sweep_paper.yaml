@@ -5,12 +5,14 @@
 #   python -m turbswim_ros.cli.sweep run config/sweep_paper.yaml
 #
 # Cost per point, measured on this 2-core machine (AMD EPYC, 2026-12-17, the grid
-# of docs/reproduction.md section 5): 24-27 min of wall time a point of 1,000 τ_Ω
-# with two points at once on the two cores and nothing else running (≈ 74,000
-# iterations at 46-49 iterations/s each; δt from the CFL condition ≈ 0.0061 ≈
-# τ_Ω/74), 14-34 MB of MCAP log at graph.log_level: study; the 36 points ≈ 7.5
-# hours with 2 processes. The paper's own δt = 5·10⁻⁴ (flow.dt_max: 0.0005)
-# would cost ≈ 12× more.
+# of docs/reproduction.md section 5): ≈ 74,000 iterations a point of 1,000 τ_Ω
+# (δt from the CFL condition ≈ 0.0061 ≈ τ_Ω/74), 14-34 MB of MCAP log at
+# graph.log_level: study. One point alone: ≈ 11 min on a quiet core, 20-23 min
+# with tests beside it; two points at once on the two cores: 24-27 min each
+# (slower in total than one after the other here). The 12 points of a seed on
+# one DNS (points_per_process: 12) cost each ≈ 1/1.5 of a point alone
+# (bench/paper_point.py --share 12). The paper's own δt = 5·10⁻⁴
+# (flow.dt_max: 0.0005) would cost ≈ 12× more.
 sweep:
   name: paper
   output: runs/sweeps
