@@ -236,8 +236,6 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
     copy_rows(slave, master, np.flatnonzero(flags & CHANGED), dims)
 
 
-
-
 class Population:
     """Kinematic arrays of one population of the shard (positions, directions, history)."""
 
