@@ -12,7 +12,8 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from contextlib import ExitStack, contextmanager
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from .records import plain
 
@@ -79,22 +80,10 @@ def record_engine_run(folder: Path, engine: Any, *, policy: Any = None, steps: i
     without it the ``KeyboardInterrupt`` goes on (no outputs: e.g. a sweep
     point redone later). Returns the log's path.
     """
-    from .engine_log import EngineRecorder
+    def run(on_step: Callable[[list[Any]], None]) -> None:
+        engine.run(steps=steps, progress_every=progress_every, on_step=lambda record: on_step([record]))
 
-    log_path = Path(folder) / "run.mcap"
-    try:
-        with EngineRecorder(log_path, engine, policy=policy) as recorder:
-            try:
-                recorder.run(steps=steps, progress_every=progress_every)
-            except KeyboardInterrupt:
-                if on_interrupt is None:
-                    raise
-                on_interrupt()
-    except OSError as exc:          # the log's writes go to a descriptor: name the file
-        exc.filename = exc.filename or str(log_path)
-        raise
-    write_engine_run(folder, engine)
-    return log_path
+    return _record_runs([folder], [engine], run, [policy], on_interrupt)[0]
 
 
 def record_shared_flow_runs(folders: Sequence[Path], group: Any, *, policies: Sequence[Any] | None = None,
@@ -105,30 +94,56 @@ def record_shared_flow_runs(folders: Sequence[Path], group: Any, *, policies: Se
     engine's) and its run folder written beside it, exactly as if it had run alone. On
     Ctrl-C every log is finished (readable) and the ``KeyboardInterrupt`` goes on.
     """
-    from contextlib import ExitStack
+    policies = [None] * len(folders) if policies is None else list(policies)
+    if not len(folders) == len(policies) == len(group.engines):
+        raise ValueError(f"{len(group.engines)} runs need as many folders and policies, "
+                         f"got {len(folders)} and {len(policies)}")
 
+    def run(on_step: Callable[[list[Any]], None]) -> None:
+        group.run(steps=steps, progress_every=progress_every, on_step=on_step)
+
+    return _record_runs(folders, group.engines, run, policies, None)
+
+
+@contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """An OSError of a log names its file (the log's writes go to a descriptor)."""
+    try:
+        yield
+    except OSError as exc:
+        exc.filename = exc.filename or str(path)
+        raise
+
+
+@contextmanager
+def _named_log(path: Path, engine: Any, policy: Any) -> Iterator[Any]:
     from .engine_log import EngineRecorder
 
+    with _naming(path), EngineRecorder(path, engine, policy=policy) as recorder:
+        yield recorder
+
+
+def _record_runs(folders: Sequence[Path], engines: Sequence[Any], run: Callable[[Callable[[list[Any]], None]], None],
+                 policies: Sequence[Any], on_interrupt: Callable[[], None] | None) -> list[Path]:
+    """One MCAP log per engine (``folders[k]/run.mcap``) while ``run(on_step)`` steps them (``on_step`` takes
+    the iteration's records, one per engine), then each run folder; Ctrl-C as :func:`record_engine_run`."""
     paths = [Path(folder) / "run.mcap" for folder in folders]
-    policies = [None] * len(paths) if policies is None else list(policies)
-    if not len(paths) == len(policies) == len(group.engines):
-        raise ValueError(f"{len(group.engines)} runs need as many folders and policies, "
-                         f"got {len(paths)} and {len(policies)}")
-    with ExitStack() as recorders:
-        opened = []
-        for path, engine, policy in zip(paths, group.engines, policies):
-            try:
-                opened.append(recorders.enter_context(EngineRecorder(path, engine, policy=policy)))
-            except OSError as exc:          # name the log that could not be opened
-                exc.filename = exc.filename or str(path)
-                raise
+    with ExitStack() as logs:
+        recorders = [logs.enter_context(_named_log(path, engine, policy))
+                     for path, engine, policy in zip(paths, engines, policies)]
 
         def record(records: list[Any]) -> None:
-            for recorder, step_record in zip(opened, records):
-                recorder.record(step_record)
+            for path, recorder, step_record in zip(paths, recorders, records):
+                with _naming(path):
+                    recorder.record(step_record)
 
-        group.run(steps=steps, progress_every=progress_every, on_step=record)
-    for folder, engine in zip(folders, group.engines):
+        try:
+            run(record)
+        except KeyboardInterrupt:
+            if on_interrupt is None:
+                raise
+            on_interrupt()
+    for folder, engine in zip(folders, engines):
         write_engine_run(Path(folder), engine)
     return paths
 
