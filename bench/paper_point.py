@@ -59,6 +59,11 @@ def cpu_model() -> str:
         return platform.processor() or "unknown"
 
 
+def sweep_policy(engine: Engine, sweep) -> LoggingPolicy:
+    """The logging policy of a sweep point (``sweep/point.py``): the engine's, with the sweep's swimmer-state interval."""
+    return replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=sweep.settings["swimmer_state_interval"])
+
+
 def block(engine: Engine, recorder: EngineRecorder, steps: int) -> dict[str, float]:
     """Seconds per iteration of each part, mean over ``steps`` iterations."""
     engine.stopwatch.reset()
@@ -100,8 +105,7 @@ def main(argv: list[str] | None = None) -> float:
     if args.log_level:
         config.setdefault("graph", {})["log_level"] = args.log_level
     engine = Engine(config, messages=lambda text: print(text, flush=True))
-    policy = replace(LoggingPolicy.for_engine(engine),
-                     swimmer_states_interval=sweep.settings["swimmer_state_interval"])
+    policy = sweep_policy(engine, sweep)
     swimmers = engine.sections["swimmers"]["num_swimmers"]
     print(f"paper point Ṽ_s = {args.speed:g}, B̃ = {args.reorientation:g}: {engine.flow.n}², "
           f"{swimmers} smart + {swimmers} naive, {sweep.duration_tau:g} τ_Ω; CPU {cpu_model()}", flush=True)
@@ -151,11 +155,9 @@ def shared_point_cost(sweep, args: argparse.Namespace, config: dict) -> float:
     group = SharedFlowEngines(configs)
     print(f"{len(grid)} points on one DNS: " + ", ".join(p.name for p in grid), flush=True)
     with tempfile.TemporaryDirectory() as folder, ExitStack() as stack:
-        recorders = [stack.enter_context(EngineRecorder(
-            Path(folder) / f"{k}.mcap", engine, policy=replace(LoggingPolicy.for_engine(engine),
-                                                               swimmer_states_interval=sweep.settings[
-                                                                   "swimmer_state_interval"])))
-            for k, engine in enumerate(group.engines)]
+        recorders = [stack.enter_context(EngineRecorder(Path(folder) / f"{k}.mcap", engine,
+                                                        policy=sweep_policy(engine, sweep)))
+                     for k, engine in enumerate(group.engines)]
 
         def timed(steps: int) -> float:
             start = time.perf_counter()

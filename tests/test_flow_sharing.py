@@ -16,12 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from sweep_points import point_results, run_serially
 
 from turbswim_ros.core.engine import Engine
 from turbswim_ros.core.flow_sharing import SharedFlowEngines, flow_key
 from turbswim_ros.core.params import ParameterError
 from turbswim_ros.sweep.grid import load_sweep, share_groups
-from turbswim_ros.sweep.point import MARKER, prepare_point, run_point
+from turbswim_ros.sweep.point import MARKER
 from turbswim_ros.sweep.runner import SweepRunner
 
 REPO = Path(__file__).resolve().parents[1]
@@ -94,16 +95,6 @@ def grid(tmp: Path, cache: Path, **overrides) -> dict:
     return data
 
 
-def results(folder: Path) -> dict[str, object]:
-    """Result files and summary; not the summary's fields on the log file itself: its name, and the
-    recovery line, which counts chunks (closed after run.mcap_flush_interval of wall time)."""
-    summary = json.loads((folder / "summary.json").read_text())
-    summary.pop("file")
-    summary.pop("recovery")
-    return {"arrivals": (folder / "arrivals.csv").read_bytes(), "q": (folder / "q_history.npz").read_bytes(),
-            "summary": summary}
-
-
 def test_share_groups_put_the_points_of_one_seed_together_up_to_the_size(tmp_path):
     sweep = load_sweep(grid(tmp_path, tmp_path / "cache", points_per_process=3, reorientation_ratios=[0.5, 2.0]))
     groups = [[p.name for p in g] for g in share_groups(sweep, sweep.points)]
@@ -119,13 +110,7 @@ def test_a_sweep_with_shared_dns_gives_each_point_its_result_alone(tmp_path):
     """Each seed's points in one process (sweep.points_per_process) are bitwise the points run one per
     process, and their markers say which points shared the DNS."""
     cache = tmp_path / "cache"
-    alone = load_sweep(grid(tmp_path / "alone", cache))
-    reference = {}
-    for point in alone.points:
-        folder = prepare_point(alone, point)
-        with open(folder / "worker.log", "w") as log:
-            assert run_point(folder, out=log) == 0, (folder / "worker.log").read_text()
-        reference[point.name] = results(folder)
+    reference = run_serially(load_sweep(grid(tmp_path / "alone", cache)))
 
     shared = load_sweep(grid(tmp_path / "shared", cache, points_per_process=4))
     log = tmp_path / "driver.log"
@@ -135,6 +120,6 @@ def test_a_sweep_with_shared_dns_gives_each_point_its_result_alone(tmp_path):
     assert "4 points in 2 process(es)" in log.read_text()
     for point in shared.points:
         folder = shared.point_folder(point)
-        assert results(folder) == reference[point.name], f"{point.name} differs from its run alone"
+        assert point_results(folder) == reference[point.name], f"{point.name} differs from its run alone"
         marker = json.loads((folder / MARKER).read_text())
         assert point.name in marker["shared_flow"] and len(marker["shared_flow"]) == 2

@@ -32,15 +32,15 @@ from pathlib import Path
 import pytest
 import yaml
 from processes import alive, children, command_line
+from sweep_points import point_results, run_serially
 
 from turbswim_ros.sweep.cluster import ClusterSpec
 from turbswim_ros.sweep.grid import load_sweep, read_sweep_file
-from turbswim_ros.sweep.point import MARKER, prepare_point, run_point
+from turbswim_ros.sweep.point import MARKER
 from turbswim_ros.sweep.runner import SweepRunner
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "config" / "sweep_tiny.yaml"
-RESULT_FILES = ("arrivals.csv", "q_history.npz")
 
 
 def grid_data(tmp: Path, cache: Path, **overrides) -> dict:
@@ -65,14 +65,6 @@ def child_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     return env
-
-
-def results(folder: Path) -> dict[str, object]:
-    """What must be bitwise equal between two runs of a point: result files and the summary."""
-    summary = json.loads((folder / "summary.json").read_text())
-    summary.pop("file")   # the only field naming the folder
-    summary.pop("recovery")   # counts the log's chunks, closed after run.mcap_flush_interval of wall time
-    return {**{name: (folder / name).read_bytes() for name in RESULT_FILES}, "summary": summary}
 
 
 def markers(sweep) -> dict[str, int]:
@@ -109,15 +101,7 @@ def cache(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory, cache) -> dict[str, dict[str, object]]:
     """Every point of the grid run serially, in this process (the reference)."""
-    tmp = tmp_path_factory.mktemp("serial")
-    sweep = load_sweep(grid_data(tmp, cache))
-    reference = {}
-    for point in sweep.points:
-        folder = prepare_point(sweep, point)
-        with open(folder / "worker.log", "w") as log:
-            assert run_point(folder, out=log) == 0, (folder / "worker.log").read_text()
-        reference[point.name] = results(folder)
-    return reference
+    return run_serially(load_sweep(grid_data(tmp_path_factory.mktemp("serial"), cache)))
 
 
 def test_a_point_whose_worker_is_killed_completes_on_another_bitwise(tmp_path, cache, serial):
@@ -156,7 +140,7 @@ def test_a_point_whose_worker_is_killed_completes_on_another_bitwise(tmp_path, c
     assert marker["worker"] != killed["address"], "the killed worker cannot have completed the point"
     assert not (half_done / "stale.txt").exists(), "a half-done folder must be cleaned before a point reruns"
     for point in sweep.points:
-        assert results(sweep.point_folder(point)) == serial[point.name], \
+        assert point_results(sweep.point_folder(point)) == serial[point.name], \
             f"{point.name}: a point's results must not depend on the worker that ran it"
 
 
@@ -266,7 +250,7 @@ def test_a_sweep_runs_on_a_scheduler_and_workers_started_by_address(tmp_path, ca
     for point in sweep.points:
         marker = json.loads((sweep.point_folder(point) / MARKER).read_text())
         assert marker["worker"].startswith("tcp://127.0.0.1:"), "points must run on the cluster's workers"
-        assert results(sweep.point_folder(point)) == serial[point.name], \
+        assert point_results(sweep.point_folder(point)) == serial[point.name], \
             f"{point.name}: results must not depend on the cluster or the number of workers"
 
 
