@@ -1,8 +1,9 @@
 """Benchmark: milliseconds per 2D DNS step at 256² against the FFT lower bound.
 
 The bound is the time of the real FFTs one integrating-factor RK3 step needs
-(5 per stage — 3 inverse for u, v, ω and 2 forward for the flux u ω, v ω —
-times 3 stages), timed with planned full transforms in the same run. The
+(13: at every stage 2 inverse for u, v and 2 forward for Basdevant's products
+u v, v² − u², plus the inverse of ω at the first stage for the swimmers' sampling
+fields), timed with planned full transforms in the same run. The
 solver itself uses truncated transforms (``RealFFT(truncated=True)``: the
 pencils the 2/3 rule empties are skipped); their time is printed too, so the
 step's own non-FFT overhead is visible. All are medians over ``--repeats``
@@ -25,6 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from turbswim_ros.core.fft import RealFFT  # noqa: E402
 from turbswim_ros.core.flow import Flow  # noqa: E402
+
+INVERSE, FORWARD = 3 + 2 + 2, 2 + 2 + 2
+"""Real transforms of one step: (u, v, ω) + (u, v) + (u, v) inverse, (u v, v² − u²) × 3 forward."""
 
 
 def fft_bound(fft: RealFFT, inverse: int, forward: int, calls: int) -> float:
@@ -53,8 +57,8 @@ def main(argv: list[str] | None = None) -> float:
     fft.forward()
     for _ in range(5):  # warm-up: numba kernels, FFTW plans, caches
         flow.step()
-    fft_bound(fft, 9, 6, 5)
-    fft_bound(truncated, 9, 6, 5)
+    fft_bound(fft, INVERSE, FORWARD, 5)
+    fft_bound(truncated, INVERSE, FORWARD, 5)
     dt = flow.cfl_dt()
     steps, bounds, truncated_bounds = [], [], []
     for _ in range(args.repeats):
@@ -62,15 +66,15 @@ def main(argv: list[str] | None = None) -> float:
         for _ in range(args.steps):
             flow.step(dt)
         steps.append((time.perf_counter() - start) / args.steps)
-        bounds.append(fft_bound(fft, 9, 6, args.steps))
-        truncated_bounds.append(fft_bound(truncated, 9, 6, args.steps))
+        bounds.append(fft_bound(fft, INVERSE, FORWARD, args.steps))
+        truncated_bounds.append(fft_bound(truncated, INVERSE, FORWARD, args.steps))
     step_ms, bound_ms = 1e3 * statistics.median(steps), 1e3 * statistics.median(bounds)
     truncated_ms = 1e3 * statistics.median(truncated_bounds)
     stage_ms = step_ms / 3
     print(f"2D DNS {args.n}², integrating-factor RK3, threads={args.threads}, dt={dt:.3g}")
     print(f"step (median of {args.repeats} x {args.steps}): {step_ms:.3f} ms  ({stage_ms:.3f} ms per stage)")
-    print(f"FFT lower bound (15 real FFTs, full plans): {bound_ms:.3f} ms")
-    print(f"the same 15 truncated (the solver's plans): {truncated_ms:.3f} ms, "
+    print(f"FFT lower bound ({INVERSE + FORWARD} real FFTs, full plans): {bound_ms:.3f} ms")
+    print(f"the same {INVERSE + FORWARD} truncated (the solver's plans): {truncated_ms:.3f} ms, "
           f"step/truncated {step_ms / truncated_ms:.3f}")
     ratio = step_ms / bound_ms
     print(f"ratio: {ratio:.3f}")

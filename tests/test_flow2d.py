@@ -56,6 +56,33 @@ def test_nonlinear_term_conserves_energy_and_enstrophy():
     assert np.all(tendency[~g.kept] == 0), "the 2/3 rule: no tendency outside the kept modes"
 
 
+def test_nonlinear_term_is_the_dealiased_advection_computed_independently():
+    """Basdevant's form of the solver equals −P[u ∂xω + v ∂yω] + 0 (numpy FFTs, advective form) to
+    rounding on a random dealiased field, in both of its evaluations (the start's and the stages')."""
+    flow = Flow({**UNFORCED, "n": 48})
+    g, eq = flow.grid, flow.equation
+    w = _random_dealiased_state(flow, seed=7)
+    psi = w * g.inv_k2
+    shape = g.physical_shape
+
+    def physical(a: np.ndarray) -> np.ndarray:
+        return np.fft.irfftn(a, s=shape)
+
+    u, v = physical(1j * g.k[1] * psi), physical(-1j * g.k[0] * psi)
+    wx, wy = physical(1j * g.k[0] * w), physical(1j * g.k[1] * w)
+    expected = -np.fft.rfftn(u * wx + v * wy) * g.dealias
+    expected[0, 0] = 0
+    stage = eq.explicit_terms(w, 0.0, np.empty_like(w))
+    start = np.empty_like(w)
+    fields = eq.explicit_terms_and_fields(w, start)
+    size = np.abs(expected).max()
+    assert np.abs(stage - expected).max() < 1e-12 * size, (
+        f"u·∇ω: {np.abs(stage - expected).max() / size:.2e} from the advective form (relative)")
+    assert np.array_equal(stage, start), "the start's and the stages' evaluations must agree bitwise"
+    assert np.allclose(fields, np.stack([u, v, physical(w)]), rtol=0, atol=1e-13 * np.abs(u).max()), (
+        "the start's evaluation hands out [u, v, ω]")
+
+
 def test_velocity_is_divergence_free_and_its_curl_is_the_vorticity():
     flow = Flow({"n": 32})
     for _ in range(5):

@@ -8,16 +8,20 @@ stiff part is diagonal, ``L = −(ν k² + α)``, and handled exactly by the tim
 scheme; :meth:`Vorticity2D.explicit_terms` returns the explicit terms
 ``−(u·∇ω)`` (2/3-dealiased) ``+ F_ω``.
 
-The advection is taken in flux form, ``u·∇ω = ∇·(u ω)`` (exact for the
-solenoidal, dealiased u: the 2/3 rule makes the grid products alias-free on
-the kept modes, so both forms give the same truncated term up to rounding).
-One evaluation then costs five real FFTs: three inverse (u, v, ω, one
-batched plan) and two forward (u ω, v ω) — and the three inverse fields are
-exactly the stacked sampling fields the swimmers need
-(:meth:`Vorticity2D.explicit_terms_and_fields` returns them with the
-explicit terms), so handing them out costs no FFT at all. (The advective
-form needs four inverse fields u, v, ∂xω, ∂yω plus ω for the swimmers at the
-start of each step: 16 transforms a step against 15.)
+The advection is taken in Basdevant's form (J. Comput. Phys. 50, 209, 1983),
+
+    u·∇ω = ∂x∂y (v² − u²) + (∂x² − ∂y²)(u v),
+
+which follows from ∇·u = 0 and ω = ∂x v − ∂y u. The 2/3 rule makes the grid
+products alias-free on the kept modes, so this form, the flux form ∇·(u ω)
+and the advective form give the same truncated term up to rounding. It needs
+the fewest transforms: two inverse (u, v) and two forward (u v, v² − u²) an
+evaluation. The first evaluation of a step also transforms ω, because the
+swimmers sample [u, v, ω] at the start of each step
+(:meth:`Vorticity2D.explicit_terms_and_fields` returns those fields with the
+explicit terms): 5 + 4 + 4 = 13 real FFTs an RK3 step, against 15 in flux form
+(3 inverse u, v, ω and 2 forward u ω, v ω at every stage) and 16 in advective
+form (u, v, ∂xω, ∂yω inverse at every stage, plus ω for the swimmers).
 """
 
 from __future__ import annotations
@@ -37,8 +41,10 @@ __all__ = ["Vorticity2D"]
 
 @numba.njit(cache=True)
 def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out):
-    """out ← scale · [u, v, ω] in spectral space, from ω̂ (u = ∂y ψ, v = −∂x ψ, ψ̂ = ω̂/k²)."""
+    """out ← scale · [u, v(, ω)] in spectral space, from ω̂ (u = ∂y ψ, v = −∂x ψ, ψ̂ = ω̂/k²);
+    ω only where ``out`` holds three fields."""
     n, m = w_hat.shape
+    with_vorticity = out.shape[0] > 2
     for i in range(n):
         a = kx[i]
         for j in range(m):
@@ -47,7 +53,8 @@ def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out):
             p = w * inv_k2[i, j]
             out[0, i, j] = complex(-b * p.imag, b * p.real)        # i ky ψ
             out[1, i, j] = complex(a * p.imag, -a * p.real)        # −i kx ψ
-            out[2, i, j] = w
+            if with_vorticity:
+                out[2, i, j] = w
 
 
 @numba.njit(cache=True)
@@ -64,27 +71,29 @@ def _shear_spectra(w_hat, kx, ky, inv_k2, scale, out):
 
 
 @numba.njit(cache=True)
-def _fluxes(fields, out):
-    """out ← [u ω, v ω] (physical): the vorticity flux, whose divergence is u·∇ω (∇·u = 0)."""
+def _products(fields, out):
+    """out ← [u v, v² − u²] (physical): the products whose derivatives make u·∇ω (Basdevant)."""
     n0, n1 = out.shape[1], out.shape[2]
     for i in range(n0):
         for j in range(n1):
-            w = fields[2, i, j]
-            out[0, i, j] = fields[0, i, j] * w
-            out[1, i, j] = fields[1, i, j] * w
+            u, v = fields[0, i, j], fields[1, i, j]
+            out[0, i, j] = u * v
+            out[1, i, j] = (v - u) * (v + u)
 
 
 @numba.njit(cache=True)
-def _tendency(flux_hat, kx, ky, keep_x, keep_y, forcing_hat, with_forcing, out):
-    """out ← −P[i kx (uω)^ + i ky (vω)^] (2/3 rule, zero mean) + F_ω."""
+def _tendency(products_hat, kx, ky, keep_x, keep_y, forcing_hat, with_forcing, out):
+    """out ← −P[(ky² − kx²)(u v)^ − kx ky (v² − u²)^] (2/3 rule, zero mean) + F_ω.
+
+    (u·∇ω)^ = −kx ky (v² − u²)^ − (kx² − ky²)(u v)^, the transform of Basdevant's form.
+    """
     n, m = out.shape
     for i in range(n):
         a = kx[i]
         for j in range(m):
             if keep_x[i] and keep_y[j]:
                 b = ky[j]
-                fx, fy = flux_hat[0, i, j], flux_hat[1, i, j]
-                v = complex(a * fx.imag + b * fy.imag, -(a * fx.real + b * fy.real))   # −i(kx fx + ky fy)
+                v = (a * a - b * b) * products_hat[0, i, j] + (a * b) * products_hat[1, i, j]
                 if with_forcing:
                     v += forcing_hat[i, j]
                 out[i, j] = v
@@ -128,11 +137,11 @@ class Vorticity2D:
         self._inv_k2 = np.ascontiguousarray(grid.inv_k2)
         self._scale = 1.0 / grid.normalisation
         n = grid.n
-        # u, v, ω: the start of a step's (the sampling fields, kept until the next step) and the stages'
-        # (truncated transforms: every field here is 2/3-dealiased, or dealiased right after)
+        # u, v, ω at the start of a step (the sampling fields, kept until the next step), u, v at the
+        # later stages (truncated transforms: every field here is 2/3-dealiased, or dealiased right after)
         self._start_fft = RealFFT(n, 2, batch=3, threads=threads, truncated=True)
-        self._stage_fft = RealFFT(n, 2, batch=3, threads=threads, truncated=True)
-        self._flux_fft = RealFFT(n, 2, batch=2, threads=threads, truncated=True)     # u ω, v ω
+        self._stage_fft = RealFFT(n, 2, batch=2, threads=threads, truncated=True)
+        self._products_fft = RealFFT(n, 2, batch=2, threads=threads, truncated=True)  # u v, v² − u²
         self._no_forcing = np.zeros((1, 1), dtype=complex)
         self._gradient_fft: RealFFT | None = None       # planned on first use (velocity_gradient)
 
@@ -162,7 +171,7 @@ class Vorticity2D:
 
     # ----------------------------------------------------------- explicit terms
     def explicit_terms(self, state_hat: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
-        """``out ← −∇·(u ω)`` (dealiased) ``+ F_ω`` at ``state_hat``; ``t`` unused (F_ω is step-constant)."""
+        """``out ← −u·∇ω`` (dealiased) ``+ F_ω`` at ``state_hat``; ``t`` unused (F_ω is step-constant)."""
         self._evaluate(self._stage_fft, state_hat, out)
         return out
 
@@ -170,18 +179,18 @@ class Vorticity2D:
         """``out ← N(state_hat)``; returns physical ``[u, v, ω]`` (a view of a buffer of its own, valid
         until the next call: the stages' :meth:`explicit_terms` leave it alone).
 
-        The three inverse transforms that the flux needs are the sampling fields.
+        Two of the three inverse transforms (u, v) are the ones the advection needs; ω is for the swimmers.
         """
         return self._evaluate(self._start_fft, state_hat, out)
 
     def _evaluate(self, fft: RealFFT, state_hat: np.ndarray, out: np.ndarray) -> np.ndarray:
-        flux = self._flux_fft
+        products = self._products_fft
         _spectral_fields(state_hat, self._kx, self._ky, self._inv_k2, self._scale, fft.spectral)
         fields = fft.backward()
-        _fluxes(fields, flux.physical)
-        flux.forward()
+        _products(fields, products.physical)
+        products.forward()
         forcing = self.forcing
-        _tendency(flux.spectral, self._kx, self._ky, self._keep_x, self._keep_y,
+        _tendency(products.spectral, self._kx, self._ky, self._keep_x, self._keep_y,
                   forcing.vorticity_hat if forcing is not None else self._no_forcing,
                   forcing is not None, out)
         return fields
