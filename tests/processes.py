@@ -48,9 +48,28 @@ def node_pid(launcher: subprocess.Popen, name: str) -> int:
     raise AssertionError(f"no process of node {name} among {[(p, command_line(p)) for p in pids]}")
 
 
+def threads_state(pid: int) -> str:
+    """Each thread of ``pid`` as ``name state wait-channel`` and the main thread's system call
+    (from /proc): where a process that should have ended is, without attaching to it."""
+    lines = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("[0-9]*"), key=lambda p: int(p.name)):
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            name = (task / "comm").read_text().strip()
+            wchan = (task / "wchan").read_text().strip() or "-"
+        except OSError:
+            continue
+        lines.append(f"  thread {task.name} {name!r} {fields[0]} {wchan}")
+    try:
+        lines.append(f"  main thread's syscall: {Path(f'/proc/{pid}/syscall').read_text().split()[0]}")
+    except (OSError, IndexError):
+        pass
+    return "\n".join(lines)
+
+
 def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: float = 40.0) -> list[str]:
     """SIGKILL ``launcher``, wait up to ``grace`` s for ``pids`` to end; SIGKILL those left and
-    return them as ``pid (command line)``."""
+    return them as ``pid (command line)`` followed by their threads' states (:func:`threads_state`)."""
     names = {pid: command_line(pid)[:300] for pid in pids}
     launcher.kill()
     launcher.wait()
@@ -58,9 +77,10 @@ def kill_and_list_survivors(launcher: subprocess.Popen, pids: list[int], grace: 
     while time.monotonic() < deadline and any(alive(pid) for pid in pids):
         time.sleep(0.2)
     left = [pid for pid in pids if alive(pid)]
+    states = {pid: threads_state(pid) for pid in left}
     for pid in left:
         os.kill(pid, signal.SIGKILL)
-    return [f"{pid} ({names[pid]})" for pid in left]
+    return [f"{pid} ({names[pid]})\n{states[pid]}" for pid in left]
 
 
 def orphan_traces(folder: Path) -> str:

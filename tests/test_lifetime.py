@@ -211,3 +211,32 @@ def test_an_orphan_that_ends_on_its_own_leaves_no_trace(tmp_path, monkeypatch):
     pid, gone, traces = orphan_end(ENDING_CHILD, tmp_path, 20.0, monkeypatch)
     assert gone < 10, f"the orphan took {gone:.1f} s to end after its notice"
     assert traces == [], f"an orphan that ended on its own left {[t.read_text() for t in traces]}"
+
+
+STUCK_IN_C_CHILD = textwrap.dedent("""
+    import signal, sys, threading
+    from turbswim_ros import lifetime
+
+    lifetime.ORPHAN_EXIT_S = float(sys.argv[2])
+    assert lifetime.die_with_parent(lambda: None)
+    # The main thread blocks in C with the notice masked there: the signal reaches another
+    # thread, whose C handler only flags it; the Python handler (main thread only) never runs,
+    # as in a main thread stuck in a DDS call or a wait that retries on EINTR.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {lifetime.PARENT_DEATH_SIGNAL})
+    print("ready", flush=True)
+    def stuck_in_c():
+        lock = threading.Lock()
+        lock.acquire()
+        lock.acquire()
+    stuck_in_c()
+""")
+
+
+def test_an_orphan_whose_main_thread_never_takes_the_notice_is_ended_by_its_watchdog(tmp_path, monkeypatch):
+    """Law: the way out of an orphan does not rest on its main thread (which alone runs Python's
+    signal handlers): the parent watch arms the watchdog itself once the launcher is gone."""
+    pid, gone, traces = orphan_end(STUCK_IN_C_CHILD, tmp_path, 2.0, monkeypatch)
+    assert gone < 2.0 + 10, "an orphan whose main thread is stuck in C was never ended"
+    assert [t.name for t in traces] == [f"turbswim_orphan_{pid}.txt"], traces
+    text = traces[0].read_text()
+    assert "Timeout (" in text and "stuck_in_c" in text, text

@@ -27,8 +27,10 @@ rclpy and DDS runs in C++, where Python's signal handlers never run (an
 orphaned swimmer once spun there for minutes with its SIGTERM ignored; DDS
 participants are known to hang now and then in their destruction).
 
-An orphan's whole way out is bounded too: from the notice it has
-:data:`ORPHAN_EXIT_S` to end on its own (a node stops at its next safe point
+An orphan's whole way out is bounded too: from the notice (or from the moment
+the parent watch sees the launcher gone, whichever is first: the watch arms it
+itself, so a main thread stuck in a C call, where no Python handler ever runs,
+cannot keep it alive) it has :data:`ORPHAN_EXIT_S` to end on its own (a node stops at its next safe point
 and closes its files in well under a second); past that a watchdog thread of
 the interpreter (``faulthandler``, which needs neither the main thread nor the
 GIL) writes every thread's traceback to :func:`orphan_trace_path` and ends the
@@ -45,6 +47,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable
 
@@ -79,8 +82,6 @@ def die_with_parent(on_death: Callable[[], None]) -> bool:
     signal is unblocked here, and a watch thread sends the notice itself should the
     kernel's not come within :data:`WATCH_GRACE_S` of the re-parenting.
     """
-    import threading
-
     expected = os.environ.pop(PARENT_ENV, "")
     if not expected.isdigit() or not sys.platform.startswith("linux"):
         return False
@@ -116,13 +117,17 @@ def _watch_parent(expected: int, noticed: Any, interval: float = WATCH_INTERVAL_
     away from ``expected`` (the launcher is gone) and no notice was taken within ``grace`` s,
     sends :data:`PARENT_DEATH_SIGNAL` itself. The kernel's notice should come first; a sweep
     point once ran on for 40 s after its worker had died, its notice never seen, so the notice
-    no longer rests on the kernel alone. ``noticed``: the :class:`threading.Event` the handler sets.
+    no longer rests on the kernel alone. The watch also arms the orphan watchdog as soon as it
+    sees the launcher gone: the notice's handler runs in the main thread only, between two
+    bytecodes, and a main thread blocked in C (a DDS call, a wait that retries on EINTR) would
+    never run it (a CI run left two nodes of a SIGKILLed graph alive past 40 s, no trace written).
+    ``noticed``: the :class:`threading.Event` the handler sets.
     """
-    import threading
 
     def watch() -> None:
         while os.getppid() == expected and not noticed.is_set():
             time.sleep(interval)
+        _arm_orphan_watchdog()
         if not noticed.wait(grace):
             os.kill(os.getpid(), PARENT_DEATH_SIGNAL)
 
@@ -139,15 +144,21 @@ def orphan_trace_path(pid: int | None = None) -> str:
 
 
 _orphan_trace: Any = None        # the open trace file while the orphan watchdog is armed
+_orphan_lock = threading.Lock()  # the notice's handler (main thread) and the parent watch both arm it
+_orphan_released = False         # the process is ending on its own: never arm again
 
 
 def _arm_orphan_watchdog(seconds: float | None = None) -> None:
-    """From the parent-death notice: dump every thread's traceback and ``_exit(1)`` after ``seconds``
-    (default :data:`ORPHAN_EXIT_S`)."""
+    """From the parent-death notice or the parent watch, whichever comes first (once): dump every
+    thread's traceback and ``_exit(1)`` after ``seconds`` (default :data:`ORPHAN_EXIT_S`)."""
+    with _orphan_lock:
+        _arm_orphan_watchdog_once(ORPHAN_EXIT_S if seconds is None else seconds)
+
+
+def _arm_orphan_watchdog_once(seconds: float) -> None:
     global _orphan_trace
-    if _orphan_trace is not None:
+    if _orphan_trace is not None or _orphan_released:
         return
-    seconds = ORPHAN_EXIT_S if seconds is None else seconds
     path = orphan_trace_path()
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -165,6 +176,13 @@ def _arm_orphan_watchdog(seconds: float | None = None) -> None:
 def release_orphan_watchdog() -> None:
     """The process ends now on its own: cancel the orphan watchdog and remove its unused trace file
     (called at the interpreter's exit; call it before an ``os._exit``)."""
+    global _orphan_released
+    with _orphan_lock:
+        _orphan_released = True
+        _release_orphan_watchdog()
+
+
+def _release_orphan_watchdog() -> None:
     global _orphan_trace
     if _orphan_trace is None:
         return
