@@ -47,7 +47,7 @@ from turbswim_ros.sweep.grid import Point, read_sweep_file  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("flow step", "sampling", "sense", "learner", "advance", "statistics", "diagnostics", "controller",
-         "recorder (MCAP)", "everything else")
+         "flow wait", "recorder (MCAP)", "everything else")
 
 
 def cpu_model() -> str:
@@ -77,7 +77,8 @@ def block(engine: Engine, recorder: EngineRecorder, steps: int) -> dict[str, flo
     wall = time.perf_counter() - start
     parts = {name: seconds / steps for name, seconds in engine.stopwatch.seconds.items()}
     parts["recorder (MCAP)"] = recording / steps
-    parts["everything else"] = wall / steps - sum(parts.values())
+    threaded = engine.flow_stepper.threaded
+    parts["everything else"] = wall / steps - sum(v for k, v in parts.items() if k != "flow step" or not threaded)
     parts["iteration"] = wall / steps
     return parts
 
@@ -91,6 +92,8 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--reorientation", type=float, default=0.5, help="B̃ of the point")
     parser.add_argument("--no-spinup", action="store_true", help="start from the initial condition")
     parser.add_argument("--log-level", choices=("full", "study"), help="override the preset's graph.log_level")
+    parser.add_argument("--serial", action="store_true", help="run.flow_thread false: the DNS step after "
+                        "the swimmers' work, in the loop's thread (default: in a thread of its own, beside it)")
     parser.add_argument("--share", type=int, default=1, metavar="K",
                         help="also run K points of the grid's seed on one DNS (sweep.points_per_process) and "
                              "end with the cost of a point alone over its cost there")
@@ -104,6 +107,8 @@ def main(argv: list[str] | None = None) -> float:
         config["run"]["flow_state"] = ""
     if args.log_level:
         config.setdefault("graph", {})["log_level"] = args.log_level
+    if args.serial:
+        config["run"]["flow_thread"] = False
     engine = Engine(config, messages=lambda text: print(text, flush=True))
     policy = sweep_policy(engine, sweep)
     swimmers = engine.sections["swimmers"]["num_swimmers"]
@@ -116,7 +121,9 @@ def main(argv: list[str] | None = None) -> float:
         steps_done = engine.step_index
     median = {name: statistics.median(b.get(name, 0.0) for b in blocks) for name in [*PARTS, "iteration"]}
     whole = median["iteration"]
-    print(f"{'part':<18} {'ms/iteration':>12} {'share':>7}")
+    print(f"{'part':<18} {'ms/iteration':>12} {'share':>7}"
+          + ("   (the flow step in a thread of its own, beside the parts below)" if engine.flow_stepper.threaded
+             else "   (one after the other)"))
     for name in PARTS:
         if median[name] or name in ("flow step", "recorder (MCAP)", "everything else"):
             print(f"{name:<18} {1e3 * median[name]:12.3f} {median[name] / whole:7.1%}")

@@ -138,18 +138,45 @@ def test_auto_flow_state_spins_up_once_and_is_reused(tmp_path):
         "different flow parameters must not share a cached flow")
 
 
-def test_the_engine_times_each_part_of_an_iteration():
-    """The stopwatch behind bench/paper_point.py: every part of step() charged, nothing twice."""
+@pytest.mark.parametrize("flow_thread", [True, False])
+def test_the_engine_times_each_part_of_an_iteration(flow_thread):
+    """The stopwatch behind bench/paper_point.py: every part of step() charged, nothing twice
+    (with the DNS step in its own thread, its time overlaps the caller's parts, never the wall's)."""
     import time
 
-    engine = Engine(config(shards=2))
+    cfg = config(shards=2)
+    cfg["run"]["flow_thread"] = flow_thread
+    engine = Engine(cfg)
     engine.step()
     engine.stopwatch.reset()
     start = time.perf_counter()
     for _ in range(20):
         engine.step()
     wall = time.perf_counter() - start
-    parts = engine.stopwatch.seconds
+    parts = dict(engine.stopwatch.seconds)
     assert {"flow step", "sampling", "sense", "learner", "advance", "statistics"} <= set(parts), parts
+    assert ("flow wait" in parts) == flow_thread, parts
     assert all(seconds > 0 for seconds in parts.values()), parts
+    flow_step = parts.pop("flow step") if flow_thread else 0.0
     assert sum(parts.values()) <= wall, "the parts must not overlap (each lap starts where the last ended)"
+    assert flow_step <= wall, "the DNS steps ran within the iterations"
+
+
+def test_the_dns_step_in_its_own_thread_changes_nothing():
+    """run.flow_thread: the DNS step beside the swimmers' work gives the serial run bitwise (2 shards:
+    Q history, arrivals, every swimmer, the flow)."""
+    runs = []
+    for threaded in (True, False):
+        cfg = config(shards=2, epsilon=0.3)
+        cfg["run"]["flow_thread"] = threaded
+        runs.append(run(cfg, steps=120))
+    threaded, serial = runs
+    assert len(history(serial)["step"]) > 20 and len(serial.arrivals) > 0
+    for key, column in history(serial).items():
+        assert np.array_equal(history(threaded)[key], column), key
+    for name in ("swimmer_id", "population", "release_time", "arrival_time"):
+        assert np.array_equal(getattr(threaded.arrivals, name), getattr(serial.arrivals, name)), name
+    for a, b in zip(threaded.shards, serial.shards):
+        for p, r in zip(a.populations, b.populations):
+            assert np.array_equal(p.position, r.position) and np.array_equal(p.direction, r.direction)
+    assert np.array_equal(threaded.flow.state_hat, serial.flow.state_hat) and threaded.flow.time == serial.flow.time

@@ -26,12 +26,13 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
 from .flow import Flow
-from .iteration import FlowSide, LearnerSide, RunClock, ShardReport, reference_scales, reward_bound
+from .flow_thread import FlowStepper
+from .iteration import FlowSide, IterationStart, LearnerSide, RunClock, ShardReport, reference_scales, reward_bound
 from .learner import Learner
 from .params import ParameterError, resolve
 from .qlearning import StateChanges
@@ -137,6 +138,13 @@ def build_flow(flow_section: Mapping[str, Any], run: Mapping[str, Any], rng: np.
     return flow
 
 
+class BegunIteration(NamedTuple):
+    """What :meth:`Engine.begin_iteration` hands to :meth:`Engine.finish_iteration`."""
+
+    start: IterationStart
+    samples: np.ndarray
+
+
 @dataclass
 class StepRecord:
     """What happened in one iteration (:mod:`.iteration`)."""
@@ -201,6 +209,7 @@ class Engine:
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
                                   gradient=needs_velocity_gradient(self.sections["swimmers"]))
         self.stopwatch = Stopwatch()              # seconds per part of step() (bench/paper_point.py)
+        self.flow_stepper = FlowStepper(self.run_params.flow_thread)
         self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False,
                                         reward_limit=reward_bound(self.flow.dim, self.flow.length))
 
@@ -223,11 +232,18 @@ class Engine:
         return RunProgress(self.step_index, self.flow.time, self.start_time, self.tau_omega,
                            self.run_params.duration, self.arrivals)
 
-    def step(self, *, advance_flow: bool = True) -> StepRecord:
-        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`).
+    def step(self) -> StepRecord:
+        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`); the
+        DNS step runs beside the swimmers' work of the iteration (:mod:`.flow_thread`)."""
+        begun = self.begin_iteration()
+        with self.flow_stepper.advancing(self.flow_side, self.stopwatch):
+            return self.finish_iteration(begun)
 
-        ``advance_flow=False`` stops before the DNS step: the caller advances the flow
-        (:class:`.flow_sharing.SharedFlowEngines`, several runs on one DNS) before the next call.
+    def begin_iteration(self) -> "BegunIteration":
+        """The part of an iteration that needs the flow at ``t_n``: its start, diagnostics, the samples.
+
+        Once it has returned, the DNS may step to ``t_n + dt_n`` while :meth:`finish_iteration`
+        runs (:class:`.flow_sharing.SharedFlowEngines` steps one DNS for several runs that way).
         """
         watch = self.stopwatch
         watch.start()
@@ -237,8 +253,15 @@ class Engine:
             watch.lap("diagnostics")
         positions = [s.sample_positions() for s in self.shards]
         samples = self.flow_side.sample(positions[0] if len(positions) == 1 else np.concatenate(positions))
-        q_before = self.learner.q.copy()          # the Q of iterations < n
         watch.lap("sampling")
+        return BegunIteration(start, samples)
+
+    def finish_iteration(self, begun: "BegunIteration") -> StepRecord:
+        """The rest of the iteration, which needs no flow: sense, learn, count arrivals, advance swimmers."""
+        watch = self.stopwatch
+        watch.start()
+        start, samples = begun.start, begun.samples
+        q_before = self.learner.q.copy()          # the Q of iterations < n
         offset, reports, batches, joiner = 0, [], [], self.learner_side.arrivals
         for k, s in enumerate(self.shards):
             rows = 3 * s.num_local
@@ -266,9 +289,6 @@ class Engine:
         for s in self.shards:
             s.advance(start.dt)
         watch.lap("advance")
-        if advance_flow:
-            self.flow_side.advance()
-            watch.lap("flow step")
         return StepRecord(start.step, start.time, start.dt, result.changes, arrivals, result.applied,
                           result.final, tuple(reports), tuple(batches))
 

@@ -39,7 +39,7 @@ from .params import Parameter, ParameterError
 __all__ = ["Vorticity2D"]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out):
     """out ← scale · [u, v(, ω)] in spectral space, from ω̂ (u = ∂y ψ, v = −∂x ψ, ψ̂ = ω̂/k²);
     ω only where ``out`` holds three fields."""
@@ -57,7 +57,7 @@ def _spectral_fields(w_hat, kx, ky, inv_k2, scale, out):
                 out[2, i, j] = w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _shear_spectra(w_hat, kx, ky, inv_k2, scale, out):
     """out ← scale · [∂x u_x, ∂y u_x] in spectral space: −kx ky ψ̂, −ky² ψ̂ (ψ̂ = ω̂/k², u_x = ∂y ψ)."""
     n, m = w_hat.shape
@@ -70,7 +70,7 @@ def _shear_spectra(w_hat, kx, ky, inv_k2, scale, out):
             out[1, i, j] = -b * b * p
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _products(fields, out):
     """out ← [u v, v² − u²] (physical): the products whose derivatives make u·∇ω (Basdevant)."""
     n0, n1 = out.shape[1], out.shape[2]
@@ -81,7 +81,7 @@ def _products(fields, out):
             out[1, i, j] = (v - u) * (v + u)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _tendency(products_hat, kx, ky, keep_x, keep_y, forcing_hat, with_forcing, out):
     """out ← −P[(ky² − kx²)(u v)^ − kx ky (v² − u²)^] (2/3 rule, zero mean) + F_ω.
 

@@ -33,7 +33,7 @@ from .params import Parameter
 __all__ = ["Velocity3D"]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _spectral_fields(u_hat, kx, ky, kz, keep_x, keep_y, scale, out):
     """out ← scale · [u_x, u_y, u_z, ω_x, ω_y, ω_z] in spectral space, ω̂ = i k × û.
 
@@ -64,7 +64,7 @@ def _spectral_fields(u_hat, kx, ky, kz, keep_x, keep_y, scale, out):
                 out[5, i, j, l] = complex(-wz.imag, wz.real)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cross(fields, out):
     """out ← u × ω (physical)."""
     n0, n1, n2 = out.shape[1], out.shape[2], out.shape[3]
@@ -82,7 +82,7 @@ def _cross(fields, out):
                 out[2, i, j, l] = ux * wy - uy * wx
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _project(c_hat, kx, ky, kz, keep_x, keep_y, kept_z, inv_k2, out):
     """out ← P(ĉ) on the modes kept by the 2/3 rule, 0 elsewhere and at k = 0.
 

@@ -9,9 +9,11 @@ paper at one seed) therefore swim in the *same* flow, step for step: every
 point of ``config/sweep_paper.yaml`` at one seed repeats the same 256² DNS.
 :class:`SharedFlowEngines` steps that DNS once per iteration for all of them.
 
-Per iteration ``n``: each run's :meth:`~.engine.Engine.step` up to the DNS
-(its own sampling at ``t_n``, sensing, learner, swimmer integration), then the
-first run's flow side advances the flow by ``dt_n`` and the others follow it
+Per iteration ``n``: every run samples the fields at ``t_n``
+(:meth:`~.engine.Engine.begin_iteration`); then the first run's flow side
+advances the flow by ``dt_n`` (in its own thread, :mod:`.flow_thread`) while
+each run senses, learns and integrates its swimmers
+(:meth:`~.engine.Engine.finish_iteration`), and the others follow it
 (:meth:`~.iteration.FlowSide.follow`). Each run is then bitwise the run it
 would be alone: the same samples of the same fields, its own seeded swimmer
 and arbitration streams (``tests/test_flow_sharing.py``). The cost of a run
@@ -86,10 +88,9 @@ class SharedFlowEngines:
     def step(self) -> list[StepRecord]:
         """One iteration of every run, one DNS step; the records in the runs' order."""
         leader = self.engines[0]
-        records = [engine.step(advance_flow=False) for engine in self.engines]
-        leader.stopwatch.start()
-        leader.flow_side.advance()
-        leader.stopwatch.lap("flow step")
+        begun = [engine.begin_iteration() for engine in self.engines]
+        with leader.flow_stepper.advancing(leader.flow_side, leader.stopwatch):
+            records = [engine.finish_iteration(b) for engine, b in zip(self.engines, begun)]
         for engine in self.engines[1:]:
             engine.flow_side.follow(leader.flow_side)
         if len({r.final for r in records}) != 1:

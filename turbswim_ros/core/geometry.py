@@ -101,19 +101,19 @@ def separation_one(a: np.ndarray, b: np.ndarray, i: int, length: float,
     return d0, d1, d2, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _wrap_kernel(x: np.ndarray, length: float, out: np.ndarray) -> None:
     for i in range(x.shape[0]):
         out[i] = wrap_one(x[i], length)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _minimum_image_kernel(d: np.ndarray, length: float, out: np.ndarray) -> None:
     for i in range(d.shape[0]):
         out[i] = minimum_image_one(d[i], length)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _separation_kernel(a: np.ndarray, b: np.ndarray, length: float, separation: np.ndarray,
                        distance: np.ndarray, dims: tuple) -> None:
     for i in range(a.shape[0]):
@@ -124,7 +124,7 @@ def _separation_kernel(a: np.ndarray, b: np.ndarray, length: float, separation: 
             separation[i, 2] = d2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _unit_kernel(v: np.ndarray, fallback: np.ndarray, use_fallback: bool, out: np.ndarray) -> None:
     for i in range(v.shape[0]):
         norm2 = 0.0

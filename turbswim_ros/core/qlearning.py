@@ -60,7 +60,7 @@ PARAMETERS: tuple[Parameter, ...] = (
 )
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def choose_action(q: np.ndarray, state: int, explore_uniform: float, action_uniform: float,
                   tie_uniform: float, epsilon: float, random_tie: bool) -> int:
     """The ε-greedy action of one decision in ``state``: the rule of :func:`epsilon_greedy`, one row.
@@ -93,7 +93,7 @@ def choose_action(q: np.ndarray, state: int, explore_uniform: float, action_unif
     return num_actions - 1  # not reached: Q is finite, so some entry equals the maximum
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _choose_kernel(q, states, explore_uniform, action_uniform, tie_uniform, epsilon, random_tie, out):
     for i in range(states.shape[0]):
         out[i] = choose_action(q, states[i], explore_uniform[i], action_uniform[i],

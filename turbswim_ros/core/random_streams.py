@@ -79,7 +79,7 @@ def uniform_at(state, k):
     return np.float64(_absorb(state, np.uint64(k)) >> _S11) * _TWO_M53
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _uniforms_kernel(prefix, ids, step_key, out):
     """``out[i, k] = uniform_at(draw_state(prefix, id_i, step), k)``."""
     for i in range(ids.shape[0]):
@@ -105,7 +105,7 @@ def _ids_as_words(swimmer_ids: np.ndarray) -> np.ndarray:
     return ids.astype(np.uint64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _prefix(seed_word, stream_word):
     """The hash state after absorbing ``seed`` and ``stream`` (the same for every swimmer)."""
     return _absorb(_mix(seed_word + _GOLDEN), stream_word)

@@ -80,7 +80,7 @@ def _trilinear_weights(x: float, y: float, z: float, scale: float, n: int) -> tu
             fx * gy * gz, fx * gy * fz, fx * fy * gz, fx * fy * fz)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _slab_order(positions: np.ndarray, scale: float, n: int) -> np.ndarray:
     """Swimmer indices grouped by the x slab of their cell (a stable counting sort, O(count))."""
     count = positions.shape[0]
@@ -105,7 +105,7 @@ def _slab_order(positions: np.ndarray, scale: float, n: int) -> np.ndarray:
 # the loop over swimmers, ran about twice slower). Each returns the index of
 # the first non-finite position (which has no cell) before reading any field
 # with it, or -1.
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bilinear_serial(fields, positions, scale, out):
     nf, n = fields.shape[0], fields.shape[1]
     for p in range(positions.shape[0]):
@@ -119,7 +119,7 @@ def _bilinear_serial(fields, positions, scale, out):
     return -1
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _bilinear_parallel(fields, positions, scale, out):
     nf, n = fields.shape[0], fields.shape[1]
     bad = positions.shape[0]
@@ -146,7 +146,7 @@ def _trilinear_point(fields, positions, p, scale, n, out):
                      + w110 * fields[f, i1, j1, k0] + w111 * fields[f, i1, j1, k1])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _finite_rows(positions):
     """Index of the first row with a non-finite coordinate, or -1."""
     for p in range(positions.shape[0]):
@@ -156,14 +156,14 @@ def _finite_rows(positions):
     return -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _trilinear_serial(fields, positions, order, scale, out):
     n = fields.shape[1]
     for q in range(order.shape[0]):
         _trilinear_point(fields, positions, order[q], scale, n, out)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _trilinear_parallel(fields, positions, order, scale, out):
     n = fields.shape[1]
     for q in numba.prange(order.shape[0]):

@@ -141,7 +141,7 @@ def _copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tupl
     to.frozen[i] = source.frozen[i]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def copy_rows(to: PopulationArrays, source: PopulationArrays, rows: np.ndarray, dims: tuple) -> None:
     for i in rows:
         _copy_row(to, source, i, dims)
@@ -158,7 +158,7 @@ def _new_action(q, prefix, step_key, epsilon, mode, swimmer_id, state):
                          uniform_at(draws, 2) if random_tie else 0.0, epsilon, random_tie)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vorticity, state, action,
                  ids, policy, constants, out, dims):
     """Everything :meth:`SwimmerShard.sense` computes per swimmer, in one pass over the shard.

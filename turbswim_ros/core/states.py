@@ -226,7 +226,7 @@ def _triad_row(z: np.ndarray, w: np.ndarray, i: int, tolerance: float) -> tuple:
     return (x0, x1, x2, z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0, bad)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _triad_kernel(z: np.ndarray, w: np.ndarray, x: np.ndarray, y: np.ndarray,
                   degenerate: np.ndarray, tolerance: float) -> None:
     for i in range(z.shape[0]):
@@ -286,14 +286,14 @@ def control_row(action: int, t: np.ndarray, w: np.ndarray, i: int, tolerance: fl
         _control_3d(action, t, w, i, tolerance, out, j)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _classify_kernel(w: np.ndarray, p: np.ndarray, t: np.ndarray, omega0: float, omega1: float,
                      tolerance: float, dims: tuple, state: np.ndarray) -> None:
     for i in range(t.shape[0]):
         state[i] = state_row(w, p, t, i, omega0, omega1, tolerance, dims)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _control_kernel(action: np.ndarray, t: np.ndarray, w: np.ndarray, tolerance: float,
                     dims: tuple, out: np.ndarray) -> None:
     for i in range(t.shape[0]):

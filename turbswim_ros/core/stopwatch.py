@@ -32,6 +32,10 @@ class Stopwatch:
         self.seconds[part] = self.seconds.get(part, 0.0) + now - self._mark
         self._mark = now
 
+    def add(self, part: str, seconds: float) -> None:
+        """Charge ``seconds`` measured elsewhere (another thread's work) to ``part``; the mark stays."""
+        self.seconds[part] = self.seconds.get(part, 0.0) + seconds
+
     def reset(self) -> None:
         """Forget what was measured (e.g. after a warm-up)."""
         self.seconds = {}

@@ -386,13 +386,13 @@ def orientation_step(direction: np.ndarray, i: int, w: tuple, o: tuple, state: t
     return u0, u1, c0, c1, c2, c3
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def alignment_factor(t: float, b: float) -> float:
     """q = exp(−t/2B): 0 for B = 0, exactly 1 for B = ∞, without dividing by zero."""
     return math.exp(-t / (2.0 * b)) if b > 0.0 else 0.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample: np.ndarray,
                     has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                     vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,

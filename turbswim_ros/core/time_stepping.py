@@ -129,7 +129,7 @@ class Equation(Protocol):
 # them a dealiased state and its explicit terms are zero, and the update would leave them zero
 # (e·0 + h·0); in 3D they are 70 % of the array, and the update is bound by memory traffic.
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _scaled_euler(out, e, y, dt, z, runs):  # out = e (y + dt z)
     for c in range(out.shape[0]):
         for r in range(runs.shape[0]):
@@ -137,7 +137,7 @@ def _scaled_euler(out, e, y, dt, z, runs):  # out = e (y + dt z)
                 out[c, j] = e[j] * (y[c, j] + dt * z[c, j])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _combine(out, a, ea, x, b, eb, y, dt, z, runs):  # out = a ea x + b eb (y + dt z)
     for c in range(out.shape[0]):
         for r in range(runs.shape[0]):
@@ -145,7 +145,7 @@ def _combine(out, a, ea, x, b, eb, y, dt, z, runs):  # out = a ea x + b eb (y + 
                 out[c, j] = a * ea[j] * x[c, j] + b * eb[j] * (y[c, j] + dt * z[c, j])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _etd1(u, e, hphi1, n0, runs):  # u = e u + h φ1 N
     for c in range(u.shape[0]):
         for r in range(runs.shape[0]):
@@ -153,7 +153,7 @@ def _etd1(u, e, hphi1, n0, runs):  # u = e u + h φ1 N
                 u[c, j] = e[j] * u[c, j] + hphi1[j] * n0[c, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _etd2(u, e, hphi1, hphi2, rate, n0, n1, runs):  # u = e u + h φ1 N_n + r h φ2 (N_n − N_{n−1})
     for c in range(u.shape[0]):
         for r in range(runs.shape[0]):

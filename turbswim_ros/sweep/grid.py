@@ -234,10 +234,11 @@ def share_groups(sweep: "Sweep", points: list[Point]) -> list[list[Point]]:
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
-    """A digest of what determines a point's results (not where its files go)."""
+    """A digest of what determines a point's results (not where its files go, nor whether its DNS
+    steps in a thread of its own: ``run.flow_thread`` changes no bit)."""
     physics = copy.deepcopy(dict(config))
     run = dict(physics.get("run") or {})
-    for key in ("output", "name", "cache_dir"):
+    for key in ("output", "name", "cache_dir", "flow_thread"):
         run.pop(key, None)
     physics["run"] = run
     text = json.dumps(physics, sort_keys=True, default=str)
