@@ -14,7 +14,11 @@ per-block mean. Ends with ``ratio: <flow step / whole iteration>`` (target
 this rate).
 
     python bench/paper_point.py [--steps 200] [--repeats 3] [--warmup 20] [--speed 1.0] [--reorientation 0.5]
-        [--no-spinup] [--share K]
+        [--no-spinup] [--share K] [--flow-thread on|off]
+
+``--flow-thread on`` takes each DNS step in a thread of its own beside the
+swimmers' work (``run.flow_thread``, bitwise the same run): the flow step is
+then timed in that thread, and ``flow wait`` is what the loop waited for it.
 
 ``--share K`` then runs the first K points of the grid's seed (B̃ by B̃, Ṽ_s by
 Ṽ_s) on one DNS, as ``sweep.points_per_process: K`` runs them, each logged as a
@@ -92,8 +96,8 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--reorientation", type=float, default=0.5, help="B̃ of the point")
     parser.add_argument("--no-spinup", action="store_true", help="start from the initial condition")
     parser.add_argument("--log-level", choices=("full", "study"), help="override the preset's graph.log_level")
-    parser.add_argument("--serial", action="store_true", help="run.flow_thread false: the DNS step after "
-                        "the swimmers' work, in the loop's thread (default: in a thread of its own, beside it)")
+    parser.add_argument("--flow-thread", choices=("on", "off"), help="override the preset's run.flow_thread "
+                        "(on: each DNS step in a thread of its own, beside the swimmers' work)")
     parser.add_argument("--share", type=int, default=1, metavar="K",
                         help="also run K points of the grid's seed on one DNS (sweep.points_per_process) and "
                              "end with the cost of a point alone over its cost there")
@@ -107,8 +111,8 @@ def main(argv: list[str] | None = None) -> float:
         config["run"]["flow_state"] = ""
     if args.log_level:
         config.setdefault("graph", {})["log_level"] = args.log_level
-    if args.serial:
-        config["run"]["flow_thread"] = False
+    if args.flow_thread:
+        config["run"]["flow_thread"] = args.flow_thread == "on"
     engine = Engine(config, messages=lambda text: print(text, flush=True))
     policy = sweep_policy(engine, sweep)
     swimmers = engine.sections["swimmers"]["num_swimmers"]
