@@ -233,8 +233,8 @@ class Engine:
                            self.run_params.duration, self.arrivals)
 
     def step(self) -> StepRecord:
-        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`); the
-        DNS step runs beside the swimmers' work of the iteration (:mod:`.flow_thread`)."""
+        """One iteration, in the order of :mod:`.iteration` (each part timed: :attr:`stopwatch`); with
+        ``run.flow_thread`` the DNS step runs beside the swimmers' work of the iteration (:mod:`.flow_thread`)."""
         begun = self.begin_iteration()
         with self.flow_stepper.advancing(self.flow_side, self.stopwatch):
             return self.finish_iteration(begun)
