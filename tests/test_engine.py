@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -142,8 +144,6 @@ def test_auto_flow_state_spins_up_once_and_is_reused(tmp_path):
 def test_the_engine_times_each_part_of_an_iteration(flow_thread):
     """The stopwatch behind bench/paper_point.py: every part of step() charged, nothing twice
     (with the DNS step in its own thread, its time overlaps the caller's parts, never the wall's)."""
-    import time
-
     cfg = config(shards=2)
     cfg["run"]["flow_thread"] = flow_thread
     engine = Engine(cfg)
@@ -180,3 +180,21 @@ def test_the_dns_step_in_its_own_thread_changes_nothing():
         for p, r in zip(a.populations, b.populations):
             assert np.array_equal(p.position, r.position) and np.array_equal(p.direction, r.direction)
     assert np.array_equal(threaded.flow.state_hat, serial.flow.state_hat) and threaded.flow.time == serial.flow.time
+
+
+def test_an_engine_dropped_with_its_dns_thread_leaves_no_thread_behind():
+    """Environments make a new engine at each reset: a threaded engine's worker must end with it."""
+    import gc
+    import threading
+
+    cfg = config()
+    cfg["run"]["flow_thread"] = True
+    for _ in range(3):
+        engine = Engine(cfg)
+        engine.step()
+        del engine
+        gc.collect()
+    deadline = time.monotonic() + 10
+    while any(t.name.startswith("dns-step") for t in threading.enumerate()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("dns-step")]
