@@ -50,11 +50,17 @@ def state(engine: Engine) -> dict[str, np.ndarray]:
     return arrays
 
 
-@pytest.mark.parametrize("dim, n, steps", [(2, 64, 200), (3, 16, 25)])
-def test_runs_on_one_dns_are_bitwise_the_runs_alone(dim, n, steps):
+@pytest.mark.parametrize("dim, n, steps, flow_thread", [(2, 64, 200, False), (3, 16, 25, False),
+                                                      (2, 64, 120, True)])
+def test_runs_on_one_dns_are_bitwise_the_runs_alone(dim, n, steps, flow_thread):
     """Law: one-way coupling. Three (Ṽ_s, B̃) runs of one seed on one flow end bitwise where each
-    ends alone: Q and its update history, every swimmer, the arrivals, and the flow itself."""
-    group = SharedFlowEngines(configs(dim, n))
+    ends alone: Q and its update history, every swimmer, the arrivals, and the flow itself (also
+    with the shared DNS stepping in a thread of its own, ``run.flow_thread``, against runs alone
+    without it)."""
+    shared_configs = configs(dim, n)
+    for c in shared_configs:
+        c["run"]["flow_thread"] = flow_thread
+    group = SharedFlowEngines(shared_configs)
     for _ in range(steps):
         group.step()
     arrivals, updates = 0, 0

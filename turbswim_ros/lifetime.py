@@ -144,7 +144,9 @@ def orphan_trace_path(pid: int | None = None) -> str:
 
 
 _orphan_trace: Any = None        # the open trace file while the orphan watchdog is armed
-_orphan_lock = threading.Lock()  # the notice's handler (main thread) and the parent watch both arm it
+# The notice's handler (main thread) and the parent watch both arm it; reentrant, because the
+# handler may run in the main thread while that thread is inside release_orphan_watchdog().
+_orphan_lock = threading.RLock()
 _orphan_released = False         # the process is ending on its own: never arm again
 
 

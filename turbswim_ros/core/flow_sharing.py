@@ -11,8 +11,9 @@ point of ``config/sweep_paper.yaml`` at one seed repeats the same 256² DNS.
 
 Per iteration ``n``: every run samples the fields at ``t_n``
 (:meth:`~.engine.Engine.begin_iteration`); then the first run's flow side
-advances the flow by ``dt_n`` (in its own thread, :mod:`.flow_thread`) while
-each run senses, learns and integrates its swimmers
+advances the flow by ``dt_n`` (in a thread of its own if the first run's
+``run.flow_thread`` says so, :mod:`.flow_thread`) while each run senses,
+learns and integrates its swimmers
 (:meth:`~.engine.Engine.finish_iteration`), and the others follow it
 (:meth:`~.iteration.FlowSide.follow`). Each run is then bitwise the run it
 would be alone: the same samples of the same fields, its own seeded swimmer
