@@ -23,8 +23,9 @@ Laws checked: the Q history, the final Q and the arrivals logged by the
 learner are bitwise those of :class:`turbswim_ros.core.engine.Engine` on the
 same problem (the lockstep makes the result independent of where the shards
 run); the flow samples really crossed the veth (its byte counters exceed the
-samples' payload); ``TAG-a`` received multicast in ``subnet_multicast`` mode
-only. Skipped, with the reason, where namespaces cannot be made (not root, no
+samples' payload); ``TAG-a``'s veth received UDP multicast in ``subnet_multicast``
+mode only (counted from the frames, ``tools/udp_multicast_count.py``: the
+kernel's IGMP membership reports, sent in every mode, are not SPDP). Skipped, with the reason, where namespaces cannot be made (not root, no
 ``ip``, no CAP_NET_ADMIN). ``bench/two_hosts.py`` times the same runs against
 the one-host graph; ``docs/distributed.md``.
 """
@@ -35,6 +36,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -51,6 +53,7 @@ pytestmark = pytest.mark.slow
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ENV_SCRIPT = REPO_ROOT / "tools" / "env.sh"
 NETNS_SCRIPT = REPO_ROOT / "tools" / "netns.sh"
+MULTICAST_COUNTER = REPO_ROOT / "tools" / "udp_multicast_count.py"
 NODE_DIR = REPO_ROOT / ".ws" / "install" / "turbswim_ros" / "lib" / "turbswim_ros"
 
 ADDRESS = {"a": "10.77.0.1", "b": "10.77.0.2"}
@@ -88,12 +91,30 @@ class Hosts:
     def namespace(self, host: str) -> str:
         return f"{self.tag}-{host}"
 
-    def veth_counters(self) -> tuple[int, int]:
-        """(bytes in and out of ``TAG-a``'s end of the veth, multicast datagrams ``TAG-a`` received)."""
+    def veth_bytes(self) -> int:
+        """Bytes in and out of ``TAG-a``'s end of the veth so far."""
         out = subprocess.run([str(NETNS_SCRIPT), "counters", self.tag], capture_output=True, text=True,
                              check=True).stdout.split()
-        rx_bytes, tx_bytes, multicast = map(int, out)
-        return rx_bytes + tx_bytes, multicast
+        return int(out[0]) + int(out[1])
+
+    def count_udp_multicast(self) -> "subprocess.Popen":
+        """Start counting the UDP multicast datagrams that reach ``TAG-a``'s veth end
+        (tools/udp_multicast_count.py: IGMP membership reports, which every group join sends,
+        are not counted); :func:`stop_counting` ends it."""
+        counter = subprocess.Popen(["ip", "netns", "exec", self.namespace("a"), sys.executable,
+                                    str(MULTICAST_COUNTER), self.namespace("a")],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        ready = counter.stdout.readline().strip()
+        assert ready == "ready", f"the multicast counter did not start: {ready}{counter.stdout.read()}"
+        return counter
+
+
+def stop_counting(counter: "subprocess.Popen") -> tuple[int, list[str]]:
+    """(UDP multicast datagrams counted, up to five ``src -> group:port`` of them)."""
+    counter.send_signal(signal.SIGTERM)
+    out, _ = counter.communicate(timeout=30)
+    lines = out.splitlines()
+    return int(lines[0]), lines[1:]
 
 
 @contextmanager
@@ -150,6 +171,7 @@ class GraphRun:
     progress: list[tuple[int, float]] = field(default_factory=list)
     veth_bytes: int = 0
     veth_multicast: int = 0
+    multicast_seen: list = field(default_factory=list)
 
     def failure(self) -> str:
         """'' when every node exited 0, else each failed node's status and output tail."""
@@ -205,7 +227,8 @@ def run_graph(config: Path, output: Path, mode: str, hosts: Hosts | None = None,
     server = None
     nodes: dict[str, _Process] = {}
     run = GraphRun()
-    before = hosts.veth_counters() if hosts else (0, 0)
+    before = hosts.veth_bytes() if hosts else 0
+    counter = hosts.count_udp_multicast() if hosts else None
     try:
         if mode == "discovery_server":
             assert hosts is not None, "the discovery server mode needs two hosts"
@@ -230,8 +253,9 @@ def run_graph(config: Path, output: Path, mode: str, hosts: Hosts | None = None,
         if "learner" in nodes:
             run.progress = nodes["learner"].progress
         if hosts:
-            after = hosts.veth_counters()
-            run.veth_bytes, run.veth_multicast = after[0] - before[0], after[1] - before[1]
+            run.veth_bytes = hosts.veth_bytes() - before
+        if counter is not None:
+            run.veth_multicast, run.multicast_seen = stop_counting(counter)
     return run
 
 
@@ -278,7 +302,8 @@ def test_graph_with_shards_on_another_host_equals_engine(ros_built, run_built, t
         f"{mode}: only {run.veth_bytes} bytes crossed the veth, less than the flow samples' "
         f"{payload}: the data did not travel between the hosts over UDP")
     assert (run.veth_multicast > 0) == (mode == "subnet_multicast"), (
-        f"{mode}: {hosts.namespace('a')} received {run.veth_multicast} multicast datagrams; SPDP "
-        "multicast is expected in subnet_multicast mode only (static peers and the server are unicast)")
+        f"{mode}: {hosts.namespace('a')} received {run.veth_multicast} UDP multicast datagrams "
+        f"({', '.join(run.multicast_seen)}); SPDP multicast is expected in subnet_multicast mode only "
+        "(static peers and the server are unicast)")
     got, _ = extract(run_built, tmp_path, output)
     assert_same_learning(got, reference, f"2 shards on another host ({mode})")

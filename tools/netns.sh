@@ -7,7 +7,9 @@
 # usage: tools/netns.sh up TAG [ADDR_A ADDR_B]   # default 10.77.0.1 10.77.0.2 (/24)
 #        tools/netns.sh down TAG                 # removes both (and the veth); no error if absent
 #        tools/netns.sh counters TAG             # "RX_BYTES TX_BYTES MULTICAST": bytes through
-#                                                #   TAG-a's veth end, multicast datagrams TAG-a received
+#                                                #   TAG-a's veth end, multicast packets TAG-a received
+#                                                #   (IGMP reports included: tools/udp_multicast_count.py
+#                                                #   counts UDP multicast only)
 #
 # TAG: at most 13 characters of [A-Za-z0-9_] (interface names are limited to
 # 15). Run a program in a namespace with `ip netns exec TAG-a COMMAND`.
