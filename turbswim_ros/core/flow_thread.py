@@ -18,7 +18,7 @@ thread (a machine whose cores are all busy gains nothing from the thread).
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any, Iterator
 
@@ -60,7 +60,7 @@ class FlowStepper:
             yield
         finally:
             stopwatch.start()
-            seconds = pending.result()
+            seconds = _result(pending)
             stopwatch.lap("flow wait")
             stopwatch.add("flow step", seconds)
 
@@ -69,6 +69,21 @@ class FlowStepper:
         if self._worker is not None:
             self._worker.shutdown(wait=True)
             self._worker = None
+
+
+def _result(pending: Future) -> float:
+    """The step's result; a Ctrl-C during the wait is raised only once the step has ended (a few
+    ms), so that whoever handles it (finishing a log, saving a checkpoint) never sees a flow in the
+    middle of its step."""
+    try:
+        return pending.result()
+    except KeyboardInterrupt:
+        while not pending.done():
+            try:
+                wait([pending])
+            except KeyboardInterrupt:
+                pass
+        raise
 
 
 def _timed_advance(flow_side: Any) -> float:
