@@ -57,7 +57,7 @@ def test_nonlinear_term_conserves_energy_and_enstrophy():
 
 
 def test_nonlinear_term_is_the_dealiased_advection_computed_independently():
-    """Basdevant's form of the solver equals −P[u ∂xω + v ∂yω] + 0 (numpy FFTs, advective form) to
+    """Basdevant's form of the solver equals −P[u ∂xω + v ∂yω] (numpy FFTs, advective form) to
     rounding on a random dealiased field, in both of its evaluations (the start's and the stages')."""
     flow = Flow({**UNFORCED, "n": 48})
     g, eq = flow.grid, flow.equation

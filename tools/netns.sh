@@ -6,10 +6,8 @@
 #
 # usage: tools/netns.sh up TAG [ADDR_A ADDR_B]   # default 10.77.0.1 10.77.0.2 (/24)
 #        tools/netns.sh down TAG                 # removes both (and the veth); no error if absent
-#        tools/netns.sh counters TAG             # "RX_BYTES TX_BYTES MULTICAST": bytes through
-#                                                #   TAG-a's veth end, multicast packets TAG-a received
-#                                                #   (IGMP reports included: tools/udp_multicast_count.py
-#                                                #   counts UDP multicast only)
+#        tools/netns.sh counters TAG             # "RX_BYTES TX_BYTES": bytes through TAG-a's veth end
+#                                                #   (UDP multicast: tools/udp_multicast_count.py)
 #
 # TAG: at most 13 characters of [A-Za-z0-9_] (interface names are limited to
 # 15). Run a program in a namespace with `ip netns exec TAG-a COMMAND`.
@@ -48,11 +46,10 @@ down)
     done
     ;;
 counters)
-    # bytes from TAG-a's end of the veth; multicast datagrams from TAG-a's IP statistics (IpExt
-    # InMcastPkts), as the veth driver counts no multicast per device
-    ip netns exec "$a" sh -c "cat /sys/class/net/$a/statistics/rx_bytes /sys/class/net/$a/statistics/tx_bytes; \
-        awk '/^IpExt:/ { if (!c) { for (i = 1; i <= NF; i++) if (\$i == \"InMcastPkts\") c = i } else print \$c }' \
-        /proc/net/netstat" | paste -sd' '
+    # bytes from TAG-a's end of the veth (its namespace-wide IpExt InMcastPkts would count IGMP
+    # membership reports as multicast: tools/udp_multicast_count.py counts UDP multicast instead)
+    ip netns exec "$a" cat /sys/class/net/$a/statistics/rx_bytes /sys/class/net/$a/statistics/tx_bytes \
+        | paste -sd' '
     ;;
 *)
     usage

@@ -4,8 +4,8 @@
     udp_multicast_count.py IFACE      # runs until SIGTERM/SIGINT, then prints "COUNT" and up to
                                       # five "src -> group:port" lines of what it saw
 
-Why not the kernel's counters: ``IpExt InMcastPkts`` (tools/netns.sh counters)
-counts every multicast IP packet of the namespace, IGMP included, and a kernel
+Why not the kernel's counters: ``IpExt InMcastPkts`` (which tools/netns.sh counters
+once printed) counts every multicast IP packet of the namespace, IGMP included, and a kernel
 sends an IGMPv3 membership report (to 224.0.0.22) whenever a socket joins a
 group — which DDS participants do in every discovery mode. The static-peers
 test of tests/test_two_hosts.py counted such a report as "SPDP multicast" in 2
