@@ -14,7 +14,11 @@ per-block mean. Ends with ``ratio: <flow step / whole iteration>`` (target
 this rate).
 
     python bench/paper_point.py [--steps 200] [--repeats 3] [--warmup 20] [--speed 1.0] [--reorientation 0.5]
-        [--no-spinup] [--share K] [--flow-thread on|off]
+        [--no-spinup] [--share K] [--flow-thread on|off] [--q zero|learnt|PATH]
+
+``--q learnt`` starts the masters on a learnt Q (``bench/learnt_q.py``): a
+trained point's policy, under which most slaves are their master's twins and
+cost nothing (``turbswim_ros/core/twins.py``); the default is Q = 0, a run's start.
 
 ``--flow-thread on`` takes each DNS step in a thread of its own beside the
 swimmers' work (``run.flow_thread``, bitwise the same run): the flow step is
@@ -44,6 +48,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from learnt_q import add_argument as add_q_argument, start_q  # noqa: E402
 from turbswim_ros.core.engine import Engine  # noqa: E402
 from turbswim_ros.io.engine_log import EngineRecorder  # noqa: E402
 from turbswim_ros.io.log_policy import LoggingPolicy  # noqa: E402
@@ -66,6 +71,21 @@ def cpu_model() -> str:
 def sweep_policy(engine: Engine, sweep) -> LoggingPolicy:
     """The logging policy of a sweep point (``sweep/point.py``): the engine's, with the sweep's swimmer-state interval."""
     return replace(LoggingPolicy.for_engine(engine), swimmer_states_interval=sweep.settings["swimmer_state_interval"])
+
+
+def follow_q(engine: Engine, spec: str) -> None:
+    """Start the masters on the Q of ``--q`` (``bench/learnt_q.py``; the learner goes on from it)."""
+    q = start_q(spec, engine.learner.q.shape)
+    if q is not None:
+        engine.learner.q[...] = q
+
+
+def slaves_line(engine: Engine) -> str:
+    """How many slaves were computed (the others were their master's twins, ``core/twins.py``)."""
+    computed = sum(s.slaves_computed for s in engine.shards)
+    calls = engine.step_index * sum(s.num_local for s in engine.shards)
+    return (f"slaves sampled {computed[0] / max(calls, 1):.1%}, integrated {computed[1] / max(calls, 1):.1%} "
+            f"of {calls:,} (the others: their master's twins)")
 
 
 def block(engine: Engine, recorder: EngineRecorder, steps: int) -> dict[str, float]:
@@ -101,6 +121,7 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--share", type=int, default=1, metavar="K",
                         help="also run K points of the grid's seed on one DNS (sweep.points_per_process) and "
                              "end with the cost of a point alone over its cost there")
+    add_q_argument(parser)
     args = parser.parse_args(argv)
 
     sweep = read_sweep_file(ROOT / "config" / "sweep_paper.yaml")
@@ -114,6 +135,7 @@ def main(argv: list[str] | None = None) -> float:
     if args.flow_thread:
         config["run"]["flow_thread"] = args.flow_thread == "on"
     engine = Engine(config, messages=lambda text: print(text, flush=True))
+    follow_q(engine, args.q)
     policy = sweep_policy(engine, sweep)
     swimmers = engine.sections["swimmers"]["num_swimmers"]
     print(f"paper point Ṽ_s = {args.speed:g}, B̃ = {args.reorientation:g}: {engine.flow.n}², "
@@ -132,6 +154,7 @@ def main(argv: list[str] | None = None) -> float:
         if median[name] or name in ("flow step", "recorder (MCAP)", "everything else"):
             print(f"{name:<18} {1e3 * median[name]:12.3f} {median[name] / whole:7.1%}")
     print(f"{'whole iteration':<18} {1e3 * whole:12.3f} {1.0:7.1%}")
+    print(slaves_line(engine))
     dt = (engine.flow.time - engine.start_time) / max(steps_done, 1)
     iterations = sweep.duration_tau * engine.tau_omega / dt
     print(f"mean dt = {dt:.4g} (τ_Ω = {engine.tau_omega:.4g}): ≈ {iterations:,.0f} iterations per point, "

@@ -1,7 +1,7 @@
 """Benchmark: the swimmers' work per iteration against one DNS step, measured in the same run.
 
 Per iteration of the engine (``docs/architecture.md``) the swimmers cost
-``Flow.sample`` of every position (masters, slaves, naive: 3 × ``--swimmers``),
+``Flow.sample`` of every position (masters, slaves apart from their master, naive),
 ``SwimmerShard.sense`` and ``SwimmerShard.advance``; the flow costs one
 ``Flow.step``. All four are timed inside the same loop, iteration by
 iteration, so load from other processes affects them alike; each figure is
@@ -12,6 +12,12 @@ engine, but is not timed (it is not swimmer work). Ends with
 10,000 smart and 10,000 naive swimmers).
 
     python bench/swimmers2d.py [--dim 2] [--n 256] [--swimmers 10000] [--repeats 7] [--steps 30]
+        [--q zero|learnt|PATH]
+
+A slave whose inputs are its master's bit for bit is its twin and is neither
+sampled nor integrated (``turbswim_ros/core/twins.py``): how many there are
+depends on the policy, so ``--q learnt`` follows a trained point's Q
+(``bench/learnt_q.py``; the default Q = 0 is a run's first steps).
 
 ``--dim 3`` (default ``--n 128``) gives the 3D figures for information.
 The flow starts from the flow section's initial condition (no spin-up): the
@@ -31,6 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from learnt_q import add_argument as add_q_argument, start_q  # noqa: E402
 from turbswim_ros.core.engine import Engine  # noqa: E402
 
 PARTS = ("sampling", "sense", "advance", "flow_step")
@@ -65,6 +72,7 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--steps", type=int, default=None, help="iterations per block (30 in 2D, 3 in 3D)")
     parser.add_argument("--seed", type=int, default=1)
+    add_q_argument(parser)
     args = parser.parse_args(argv)
     n = args.n or (256 if args.dim == 2 else 128)
     steps = args.steps or (30 if args.dim == 2 else 3)
@@ -72,6 +80,9 @@ def main(argv: list[str] | None = None) -> float:
     engine = Engine({"num_shards": 1, "run": {"seed": args.seed},
                      "flow": {"dimension": args.dim, "n": n},
                      "swimmers": {"num_swimmers": args.swimmers}})
+    q = start_q(args.q, engine.learner.q.shape)
+    if q is not None:
+        engine.learner.q[...] = q
     for _ in range(3):  # warm-up: numba kernels, FFTW plans, caches
         iteration(engine, dict.fromkeys(PARTS, 0.0))
     blocks: dict[str, list[float]] = {part: [] for part in PARTS}
@@ -86,14 +97,16 @@ def main(argv: list[str] | None = None) -> float:
     ratios = [s / f for s, f in zip(swimmer_blocks, blocks["flow_step"])]
     swimmer_ms = 1e3 * statistics.median(swimmer_blocks)
 
-    total = 3 * len(engine.shards[0].master.ids)
     print(f"{args.dim}D, {n}^{args.dim}: {args.swimmers} smart (+ {args.swimmers} slaves) and "
-          f"{args.swimmers} naive swimmers ({total} sampled positions), "
+          f"{args.swimmers} naive swimmers, "
           f"median of {args.repeats} blocks x {steps} iterations, {np.__name__} {np.__version__}")
     for part in PARTS[:3]:
         print(f"  {part:<9} {ms[part]:8.3f} ms")
     print(f"  swimmers  {swimmer_ms:8.3f} ms per iteration (sampling + sense + advance)")
     print(f"  flow step {ms['flow_step']:8.3f} ms (same run)")
+    computed, calls = engine.shards[0].slaves_computed, engine.step_index * args.swimmers
+    print(f"  slaves sampled {computed[0] / calls:.1%}, integrated {computed[1] / calls:.1%} (the others: "
+          f"their master's twins; Q {args.q})")
     ratio = statistics.median(ratios)
     print(f"ratio: {ratio:.3f}")
     return ratio

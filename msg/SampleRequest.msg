@@ -15,6 +15,9 @@ uint32 shard_id
 # Space dimension: 2 or 3.
 uint32 dimension
 
-# Swimmer positions, count * dimension numbers, row-major per swimmer:
-# positions[i * dimension + d] = coordinate d of swimmer i [m], wrapped into [0, L), L = 2*pi.
+# Swimmer positions, rows * dimension numbers, row-major per swimmer:
+# positions[i * dimension + d] = coordinate d of row i [m], wrapped into [0, L), L = 2*pi.
+# Rows: the shard's masters, then its slaves apart from their master (a slave
+# that is its master's copy takes the master's sample), then its naive
+# swimmers, each block in id order: 2 * count <= rows <= 3 * count.
 float64[] positions

@@ -97,11 +97,21 @@ def test_sample_request_positions_come_back_as_sent(msgs):
     assert out.shape == (9, 2), "3·count rows, one column per axis"
 
 
+@pytest.mark.parametrize("rows", [6, 7, 8])
+def test_a_request_without_the_slaves_at_their_masters_is_accepted(msgs, rows):
+    """Masters and naive swimmers (2·count rows) and the slaves apart from their master (core/twins.py)."""
+    sent = REQUEST["positions"][:rows]
+    out = positions(build(msgs.SampleRequest, **changed(REQUEST, positions=sent)))
+    np.testing.assert_array_equal(out, sent)
+
+
 BAD_REQUEST = {
     "shard": (dict(shard_id=2), "shard_id 2 outside \\[0, 1\\]"),
     "dimension": (dict(dimension=3), "dimension 3, the flow has 2"),
-    "short": (dict(positions=np.ones(17)), "positions has 17 entries, expected 18"),
-    "other-shard-count": (dict(positions=np.ones(24)), "positions has 24 entries, expected 18"),  # shard 0's
+    "odd": (dict(positions=np.ones(17)), "positions has 17 entries, expected rows × 2 with 6 ≤ rows ≤ 9"),
+    "short": (dict(positions=np.ones(10)), "positions has 10 entries, expected rows × 2 with 6 ≤ rows ≤ 9"),
+    "other-shard-count": (dict(positions=np.ones(24)),  # shard 0's
+                          "positions has 24 entries, expected rows × 2 with 6 ≤ rows ≤ 9"),
     "nan": (dict(positions=(5, np.nan)), "positions holds non-finite values"),
     "inf": (dict(positions=(0, np.inf)), "positions holds non-finite values"),
     "below": (dict(positions=(3, -L - 0.5)), "positions far outside the periodic box"),
@@ -116,7 +126,7 @@ SAMPLES = dict(step=STEP, time=0.08, dt=0.02, shard_id=1, dimension=2, num_field
 
 
 def samples(msg):
-    return samples_from_message(msg, shard_id=1, step=STEP, count=int(COUNTS[1]), num_fields=3, dim=2)
+    return samples_from_message(msg, shard_id=1, step=STEP, rows=3 * int(COUNTS[1]), num_fields=3, dim=2)
 
 
 def test_flow_samples_come_back_as_sent(msgs):

@@ -264,7 +264,7 @@ class Engine:
         q_before = self.learner.q.copy()          # the Q of iterations < n
         offset, reports, batches, joiner = 0, [], [], self.learner_side.arrivals
         for k, s in enumerate(self.shards):
-            rows = 3 * s.num_local
+            rows = s.sample_rows                      # its block of the samples (core/twins.py)
             sensed = s.sense(samples[offset:offset + rows], start.step, start.time, start.dt, q_before)
             offset += rows
             watch.lap("sense")

@@ -5,7 +5,7 @@ swimmers of a shard); :class:`PopulationArrays` is the same arrays as one named
 bundle for the numba kernels; :func:`sense_kernel` computes everything a sense
 step needs per master (T̂, arrival, state, flags, adversarial reward, slave
 re-initialisation, the new ε-greedy action) and per naive swimmer in one pass; :func:`copy_rows`
-re-initialises slaves to their masters. Split from :mod:`.shard`, which owns
+writes slaves' rows from their masters' (:mod:`.twins`). Split from :mod:`.shard`, which owns
 the protocol (what a shard does per iteration, releases, actions, control).
 """
 
@@ -121,9 +121,10 @@ def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.n
 def _copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple) -> None:
     """Row i of ``to`` := row i of ``source``: position, p̂, target, clock, history, frozen flag.
 
-    The slave := master re-initialisation, written once: after a state change
-    (:func:`sense_kernel`) and at a release (:meth:`Population.copy_from`).
-    The slave continues the master's path, so it takes the master's previous
+    The slave := master re-initialisation, written once: where a pair of
+    twins parts (:func:`.twins.part_pairs`; a state change or a release makes
+    the pair twins) and where the twins' rows are written for a reader
+    (:func:`.twins.write_twins`). The slave continues the master's path, so it takes the master's previous
     sample (u, ω, ô at ``X_{n−1}``) for the multistep extrapolation of
     :func:`.swimmers.advance_population`. Its own ô (its T̂) continues the
     master's previous ô where the master swam along T̂; with the internal
@@ -159,23 +160,27 @@ def _new_action(q, prefix, step_key, epsilon, mode, swimmer_id, state):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vorticity, state, action,
-                 ids, policy, constants, out, dims):
+def sense_kernel(master, slave, naive, samples, slave_rows, twin, state, action, ids, policy, constants, out,
+                 dims):
     """Everything :meth:`SwimmerShard.sense` computes per swimmer, in one pass over the shard.
 
     ``master``, ``slave``, ``naive``: :class:`PopulationArrays`, the masters'
     and naive swimmers' ``velocity``/``vorticity`` being their samples;
-    ``constants``: :class:`SenseConstants`; ``out``: :class:`SenseOutput`.
+    ``samples``: the shard's sample block, slave ``i``'s sample in row
+    ``slave_rows[i]`` (:func:`.twins.sample_layout`); ``twin``: the pairs
+    whose slave is its master's copy (:mod:`.twins`: its row is not read, its
+    reward is 0); ``constants``: :class:`SenseConstants`; ``out``:
+    :class:`SenseOutput`.
     Per master: the minimum-image T̂ and distance, the arrival test, the state,
     the flags (arrived, state change, terminal change, new action needed),
     the next state (−1 once arrived), the adversarial reward from the slave's
     distance, ô of the held action, and a snapshot for the observation. A
-    state change re-initialises the slave to its master (:func:`_copy_row`,
-    after the pass: the pass reads a slave row only before) together with the
-    flow samples: the slave now sits at ``X`` and must be advanced with
-    ``u(X)``, ``ω(X)``, not with the samples of the position it left. The
-    slave swims naively along its own T̂. Per naive swimmer: T̂ (its ô) and
-    the arrival test. Each swimmer's numbers depend on its own row only.
+    state change re-initialises the slave to its master: the pair becomes
+    twins (:mod:`.twins`; the slave sits at ``X`` and takes ``u(X)``, ``ω(X)``,
+    not the samples of the position it left). A slave apart from its master
+    swims naively along its own T̂, with its own samples. Per naive swimmer:
+    T̂ (its ô) and the arrival test. Each swimmer's numbers depend on its own
+    row only.
     """
     dim = len(dims)  # compile-time constants (geometry.dimension_tag)
     n_omega = 1 if dim == 2 else 3
@@ -211,20 +216,20 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
         flags[i] = ((ARRIVED if arrived else 0) | (CHANGED if changed else 0)
                     | (TERMINAL if terminal else 0) | (CHOOSE if choose else 0))
 
-        s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length, dims)
-        reward[i] = slave_distance - distance
-        if changed:  # the slave restarts from its master (kinematics copied after the pass)
-            for k in range(dim):
-                slave_control[i, k] = target_direction[i, k]
-                slave_velocity[i, k] = master_velocity[i, k]
-            for k in range(n_omega):
-                slave_vorticity[i, k] = master_vorticity[i, k]
+        if twin[i]:  # the slave is its master: the same distance, to the last bit
+            reward[i] = distance - distance
         else:
-            _store_direction(s0, s1, s2, slave_distance, slave_control, i, dims)
-            for k in range(dim):
-                slave_velocity[i, k] = slave_sampled_velocity[i, k]
-            for k in range(n_omega):
-                slave_vorticity[i, k] = slave_sampled_vorticity[i, k]
+            s0, s1, s2, slave_distance = separation_one(slave_position, slave_target, i, length, dims)
+            reward[i] = slave_distance - distance
+            if not changed:
+                _store_direction(s0, s1, s2, slave_distance, slave_control, i, dims)
+                row = slave_rows[i]
+                for k in range(dim):
+                    slave_velocity[i, k] = samples[row, k]
+                for k in range(n_omega):
+                    slave_vorticity[i, k] = samples[row, dim + k]
+        if changed:  # the slave restarts from its master: the pair are twins
+            twin[i] = True
         previous_action[i] = action[i]
         if choose:
             action[i] = _new_action(q, prefix, step_key, epsilon, mode, ids[i], new_state)
@@ -233,7 +238,6 @@ def sense_kernel(master, slave, naive, slave_sampled_velocity, slave_sampled_vor
         n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length, dims)
         _store_direction(n0, n1, n2, naive_distance, naive_control, i, dims)
         naive_arrived[i] = naive_distance < target_radius and not naive_frozen[i]
-    copy_rows(slave, master, np.flatnonzero(flags & CHANGED), dims)
 
 
 class Population:
@@ -256,9 +260,3 @@ class Population:
         return PopulationArrays(self.position, self.direction, self.target, self.release_time,
                                 self.previous_sample, self.has_history, self.frozen, self.control,
                                 self.velocity, self.vorticity)
-
-    def copy_from(self, other: "Population", mask: np.ndarray) -> None:
-        """Re-initialise the selected swimmers (boolean mask or row indices) to ``other``'s (slave := master)."""
-        mask = np.asarray(mask)
-        rows = np.flatnonzero(mask) if mask.dtype == np.bool_ else mask.astype(np.int64, copy=False)
-        copy_rows(self.arrays, other.arrays, rows, self.dims)

@@ -6,8 +6,9 @@ pairs) and the naive population. It is the unit that the in-process engine
 runs once and the ``swimmer`` node runs per process, so both execute exactly
 the same code. Per iteration ``n`` (see ``docs/architecture.md``):
 
-1. :meth:`sample_positions` — where the flow must be sampled (masters, slaves,
-   naive, in that order);
+1. :meth:`sample_positions` — where the flow must be sampled (masters, the
+   slaves apart from their master, naive, in that order: a slave that is its
+   master's copy takes its master's sample, :mod:`.twins`);
 2. :meth:`sense` — from the samples at ``X_n``: arrivals (recorded, swimmers
    re-released), states, the masters' state changes with their adversarial
    rewards ``R^AD = |X^Sl − X^T| − |X − X^T|``, slave re-initialisation, and
@@ -32,7 +33,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import random_streams, swimmers
+from . import random_streams, swimmers, twins
 from .geometry import dimension_tag
 from .params import Parameter, ParameterError, ParameterSet
 from .qlearning import StateChanges
@@ -215,23 +216,37 @@ class SwimmerShard:
         bounds = shard_bounds(self.params.num_swimmers, num_shards)
         ids = np.arange(bounds[shard_id], bounds[shard_id + 1], dtype=np.uint64)
         self.master = Population(ids, dim)
-        self.slave = Population(ids, dim)
+        self._slave = Population(ids, dim)         # a twin's row is its master's (read it via .slave)
         self.naive = Population(ids.copy(), dim)
         self.state = np.full(len(ids), -1, dtype=np.int64)
         self.action = np.zeros(len(ids), dtype=np.int64)
         self.previous_dt = 0.0
         self._entered = np.zeros(0, dtype=np.int64)                  # masters that entered a state at sense
         self._last_target_direction = np.zeros((len(ids), dim))      # T̂ of the masters at sense
+        self._slave_rows: np.ndarray | None = None                   # the last sample layout (twins)
+        #: Per pair: the slave is its master's bitwise copy (:mod:`.twins`), neither sampled nor integrated
+        #: nor written; every slave starts as one.
+        self.twin = np.ones(len(ids), dtype=bool)
+        #: Compute every slave (no twin survives to a sampling or a step): the reference for the tests.
+        self.every_slave = False
+        #: Slaves computed so far, of the ``count`` a call: [sampled, integrated] (the rest were twins).
+        self.slaves_computed = np.zeros(2, dtype=np.int64)
 
         everyone = np.ones(len(ids), dtype=bool)
         self._release(self.master, everyone, STREAM_MASTER_RELEASE, INITIAL_STEP, time)
         self._release(self.naive, everyone, STREAM_NAIVE_RELEASE, INITIAL_STEP, time)
-        self.slave.copy_from(self.master, everyone)
-        self.master.frozen[:] = self.slave.frozen[:] = self.naive.frozen[:] = False
+        self.master.frozen[:] = self.naive.frozen[:] = False
 
     # -- public protocol -------------------------------------------------
     @property
+    def slave(self) -> Population:
+        """The slaves, every row current: a twin's row is written from its master's first (:mod:`.twins`)."""
+        twins.write_twins(self.master.arrays, self._slave.arrays, self.twin, self._dims)
+        return self._slave
+
+    @property
     def populations(self) -> tuple[Population, Population, Population]:
+        """Masters, slaves (every row current, :attr:`slave`) and naive swimmers."""
         return self.master, self.slave, self.naive
 
     @property
@@ -244,15 +259,36 @@ class SwimmerShard:
                       self.reorientation_time, self.length)
 
     def sample_positions(self) -> np.ndarray:
-        """Positions (3·count, dim) at which the flow must be sampled: masters, slaves, naive."""
-        return np.concatenate([p.position for p in self.populations])
+        """Positions at which the flow must be sampled: the masters, the slaves apart from their
+        master, the naive swimmers (``(2·count + apart, dim)``, each block in id order).
+
+        A slave that is its master's copy (a twin, :mod:`.twins`) takes its master's sample;
+        :meth:`sense` accepts this block, or the full ``3·count`` rows (every slave sampled at its
+        own position: the same numbers). :attr:`sample_rows` is this block's length.
+        """
+        master, slave, naive = self.master, self._slave, self.naive
+        if self.every_slave:
+            twins.part_pairs(master.arrays, slave.arrays, self._last_target_direction, self.twin, self._dims,
+                             every=True)
+        self._slave_rows, apart = twins.sample_layout(self.twin)
+        self.slaves_computed[0] += np.count_nonzero(apart)
+        return np.concatenate([master.position, slave.position[apart], naive.position])
+
+    @property
+    def sample_rows(self) -> int:
+        """Rows of the sample block that :meth:`sense` expects next: those of the last
+        :meth:`sample_positions`, or ``3·count`` when it has not been called since the last sense."""
+        count = self.num_local
+        rows = self._slave_rows
+        return 3 * count if rows is None else 2 * count + int(np.count_nonzero(rows >= count))
 
     def sense(self, samples: np.ndarray, step: int, time: float, dt: float,
               q: np.ndarray | None) -> SenseResult:
         """Process the flow samples of iteration ``step`` at time ``time``.
 
-        ``samples`` has the rows of :meth:`sample_positions` and the
-        :attr:`sample_width` columns ``[u (dim), ω (1 or 3)(, ∂u_i/∂x_j (dim²))]``; ``q`` is the shared Q matrix before this
+        ``samples`` has the rows of :meth:`sample_positions` (or all ``3·count``:
+        masters, slaves, naive) and the :attr:`sample_width` columns
+        ``[u (dim), ω (1 or 3)(, ∂u_i/∂x_j (dim²))]``; ``q`` is the shared Q matrix before this
         iteration's update (``None`` unless the controller is adversarial_q);
         ``dt`` is the step the flow is about to take (re-released swimmers
         start their clock at ``time + dt``). ``samples`` is only read.
@@ -261,17 +297,21 @@ class SwimmerShard:
         n_omega = 1 if dim == 2 else 3
         end, width = dim + n_omega, self.sample_width
         samples = np.asarray(samples, dtype=np.float64)
-        if samples.shape != (3 * count, width):
-            raise ValueError(f"samples must have shape {(3 * count, width)}, got {samples.shape}")
-        master, slave, naive = self.populations
+        rows, layout = self.sample_rows, self._slave_rows
+        if samples.shape == (3 * count, width):       # every slave sampled at its own position
+            layout = np.arange(count, 2 * count, dtype=np.int64)
+        elif samples.shape != (rows, width):
+            raise ValueError(f"samples must have shape {(rows, width)} (the rows of sample_positions) "
+                             f"or {(3 * count, width)}, got {samples.shape}")
+        self._slave_rows = None                        # the layout holds for this sense only
+        master, slave, naive = self.master, self._slave, self.naive
+        first_naive = samples.shape[0] - count
         master.velocity, master.vorticity = samples[:count, :dim], samples[:count, dim:end]
-        naive.velocity, naive.vorticity = samples[2 * count:, :dim], samples[2 * count:, dim:end]
-        slave_rows = samples[count:2 * count]
+        naive.velocity, naive.vorticity = samples[first_naive:, :dim], samples[first_naive:, dim:end]
 
         out = SenseOutput.empty(count, dim, n_omega)
-        sense_kernel(master.arrays, slave.arrays, naive.arrays, slave_rows[:, :dim], slave_rows[:, dim:end],
-                     self.state, self.action, master.ids, self._policy(q, step), self._constants, out,
-                     self._dims)
+        sense_kernel(master.arrays, slave.arrays, naive.arrays, samples, layout, self.twin, self.state,
+                     self.action, master.ids, self._policy(q, step), self._constants, out, self._dims)
         target_direction, next_state, reward, flags, naive_arrived = out[:5]
 
         arrived_master = np.flatnonzero(flags & ARRIVED)
@@ -312,7 +352,7 @@ class SwimmerShard:
         ``step``) and re-initialise their slaves; their clocks restart at ``release_time``. What
         :meth:`sense` does to an arrived master, and what an environment does at a truncation."""
         self._release(self.master, rows, STREAM_MASTER_RELEASE, step, release_time)
-        self.slave.copy_from(self.master, rows)
+        self.twin[rows] = True                     # the slave := its master (:mod:`.twins`)
         self.action[rows] = 0
 
     def apply_control(self, rows: np.ndarray, actions: np.ndarray,
@@ -370,13 +410,19 @@ class SwimmerShard:
         iteration's samples, AB2 on u, midpoint swimming with p̂ from two
         Strang half steps; second order in ``dt`` for X and p̂, first order on
         a swimmer's first step after a release; its module docstring says
-        why). This iteration's samples become each swimmer's history.
+        why). This iteration's samples become each swimmer's history. A slave
+        that is its master's copy (a twin, :mod:`.twins`) is not integrated: it
+        is its master; where the master's ô leaves T̂ the pair parts first.
         """
-        for pop in self.populations:
+        master, slave, naive = self.master, self._slave, self.naive
+        twins.part_pairs(master.arrays, slave.arrays, self._last_target_direction, self.twin, self._dims,
+                         every=self.every_slave)
+        self.slaves_computed[1] += len(self.twin) - np.count_nonzero(self.twin)
+        for pop, skip in ((master, None), (slave, self.twin), (naive, None)):
             swimmers.advance_population(pop.position, pop.direction, pop.previous_sample,
                                         pop.has_history, pop.frozen, pop.velocity, pop.vorticity,
                                         pop.control, dt, self.previous_dt, self.swim_speed,
-                                        self.reorientation_time, self.length)
+                                        self.reorientation_time, self.length, skip)
         self.previous_dt = dt
 
     # -- helpers ----------------------------------------------------------

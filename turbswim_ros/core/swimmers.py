@@ -73,6 +73,7 @@ its minimum-image distance to the target is below the target radius
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -84,8 +85,8 @@ from .random_streams import unit_vectors
 
 __all__ = [
     "RELEASE_UNIFORMS", "physical_controls", "release", "arrived", "alignment_factor",
-    "advance_population", "midpoint_sample", "store_sample", "extrapolate", "orientation_start",
-    "orientation_step", "position_step", "cos_sin", "SMALL_ANGLE", "PREVIOUS_SAMPLE_WIDTH",
+    "advance_population", "step_constants", "StepConstants", "midpoint_sample", "store_sample", "extrapolate",
+    "orientation_start", "orientation_step", "position_step", "cos_sin", "SMALL_ANGLE", "PREVIOUS_SAMPLE_WIDTH",
     "CONTROL_CONTINUITY",
 ]
 
@@ -392,16 +393,41 @@ def alignment_factor(t: float, b: float) -> float:
     return math.exp(-t / (2.0 * b)) if b > 0.0 else 0.0
 
 
+class StepConstants(NamedTuple):
+    """The scalars of one step of a population (:func:`step_constants`), shared by all its rows."""
+
+    dt: float
+    half: float         # each half step is a Strang step of dt/2
+    multistep: bool     # a previous step exists (previous_dt > 0)
+    half_ratio: float   # r/2 = dt / (2 previous_dt), the extrapolation to mid-step
+    swim: float         # V_s dt
+    q: float            # alignment factor exp(−dt/8B) of a quarter of the Strang step
+    length: float
+
+
+def step_constants(dt: float, previous_dt: float, swim_speed: float, reorientation_time: float,
+                   length: float) -> StepConstants:
+    """The scalars of a step of ``dt`` after one of ``previous_dt`` (0: none) for V_s, B and the box L."""
+    if not (reorientation_time >= 0):
+        raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
+    dt, previous_dt = float(dt), float(previous_dt)
+    multistep = previous_dt > 0.0
+    return StepConstants(dt, 0.5 * dt, multistep, 0.5 * dt / previous_dt if multistep else 0.0,
+                         float(swim_speed) * dt, alignment_factor(0.5 * (0.5 * dt), float(reorientation_time)),
+                         float(length))
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample: np.ndarray,
                     has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
-                    vorticity: np.ndarray, control: np.ndarray, dt: float, previous_dt: float,
-                    swim_speed: float, q: float, length: float, dims: tuple) -> None:
-    half = 0.5 * dt  # each half step is a Strang step of dt/2
-    multistep = previous_dt > 0.0
-    half_ratio = 0.5 * dt / previous_dt if multistep else 0.0
-    swim = swim_speed * dt
+                    vorticity: np.ndarray, control: np.ndarray, skip: np.ndarray,
+                    constants: StepConstants, dims: tuple) -> None:
+    # The loop body stays here: moved into a function of a row (inlined or not), the
+    # loop ran 2-3x slower (the arrays passed per row).
+    dt, half, multistep, half_ratio, swim, q, length = constants
     for i in range(position.shape[0]):
+        if skip[i]:    # a slave that takes its master's step (core/twins.py)
+            continue
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
             frozen[i] = False
             continue
@@ -419,7 +445,7 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_sam
                        has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                        vorticity: np.ndarray, control_direction: np.ndarray, dt: float,
                        previous_dt: float, swim_speed: float, reorientation_time: float,
-                       length: float) -> None:
+                       length: float, skip: np.ndarray | None = None) -> None:
     """One step of eqs. (3)–(4) for a population, in place: the scheme of the module docstring.
 
     ``velocity``, ``vorticity``: the flow sampled at the positions (u only,
@@ -432,19 +458,19 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_sam
     flag is cleared. ``position``, ``direction``, ``previous_sample``,
     ``has_history``, ``frozen`` are updated in place and must be C-contiguous
     float64 (bool for the flags). One numba loop with per-swimmer arithmetic
-    only, so the result of a swimmer does not depend on the batch.
+    only, so the result of a swimmer does not depend on the batch. Rows where
+    ``skip`` (bool, optional) is set are left as they are, flags included: the
+    slaves that take their master's step (:mod:`.twins`).
     """
-    if not (reorientation_time >= 0):
-        raise ValueError("reorientation_time must be >= 0 (0: instant alignment, inf: none)")
+    constants = step_constants(dt, previous_dt, swim_speed, reorientation_time, length)
     dim = position.shape[1]
     if previous_sample.shape != (position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim]):
         raise ValueError(f"previous_sample must have shape {(position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim])} "
                          f"(u, ω, ô per swimmer), got {previous_sample.shape}")
-    q = alignment_factor(0.5 * (0.5 * float(dt)), float(reorientation_time))
     _advance_kernel(position, direction, previous_sample, has_history, frozen,
                     np.asarray(velocity, dtype=np.float64), np.asarray(vorticity, dtype=np.float64),
                     np.asarray(control_direction, dtype=np.float64),
-                    float(dt), float(previous_dt), float(swim_speed), q, float(length),
+                    np.zeros(position.shape[0], dtype=np.bool_) if skip is None else skip, constants,
                     dimension_tag(dim))
 
 

@@ -183,14 +183,22 @@ def check_step(step: int, expected: int) -> None:
 
 def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.ndarray,
                            length: float) -> np.ndarray:
-    """The ``(3·count, dim)`` positions of a SampleRequest, checked against the shard layout."""
+    """The ``(rows, dim)`` positions of a SampleRequest, checked against the shard layout.
+
+    A shard of ``count`` swimmer pairs asks for ``2·count ≤ rows ≤ 3·count``
+    positions: its masters and naive swimmers, and the slaves apart from their
+    master (a slave at its master's position takes the master's sample,
+    ``core/twins.py``).
+    """
     shard = int(msg.shard_id)
     if not 0 <= shard < num_shards:
         raise Rejected(f"shard_id {shard} outside [0, {num_shards - 1}]")
     if int(msg.dimension) != dim:
         raise Rejected(f"dimension {msg.dimension}, the flow has {dim}")
-    expected = 3 * int(counts[shard]) * dim
-    _length("positions", msg.positions, expected)
+    count, size = int(counts[shard]), len(msg.positions)
+    if not (size % dim == 0 and 2 * count * dim <= size <= 3 * count * dim):
+        raise Rejected(f"positions has {size} entries, expected rows × {dim} with {2 * count} ≤ rows ≤ "
+                       f"{3 * count} (masters, the slaves apart from their master, naive)")
     positions = ndarray_from_field(msg.positions, np.float64, columns=dim)
     _finite("positions", positions)
     if positions.size and (positions.min() < -length or positions.max() > 2 * length):
@@ -198,9 +206,10 @@ def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.nd
     return positions
 
 
-def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int,
+def samples_from_message(msg: Any, *, shard_id: int, step: int, rows: int,
                          num_fields: int, dim: int) -> np.ndarray:
-    """The ``(3·count, num_fields)`` samples of a FlowSamples addressed to this ``dim``-D shard at ``step``."""
+    """The ``(rows, num_fields)`` samples of a FlowSamples addressed to this ``dim``-D shard at ``step``
+    (``rows``: the positions of the shard's SampleRequest)."""
     if int(msg.shard_id) != shard_id:
         raise Rejected(f"shard_id {msg.shard_id}, this shard is {shard_id}")
     if int(msg.num_fields) != num_fields:
@@ -209,7 +218,7 @@ def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int,
         raise Rejected(f"dimension {msg.dimension}, but this is a {dim}D flow's shard")
     if not (math.isfinite(msg.dt) and msg.dt > 0 and math.isfinite(msg.time)):
         raise Rejected(f"time {msg.time} / dt {msg.dt} not finite and positive")
-    _length("values", msg.values, 3 * count * num_fields)
+    _length("values", msg.values, rows * num_fields)
     samples = ndarray_from_field(msg.values, np.float64, columns=num_fields)
     _finite("values", samples)
     check_step(int(msg.step), step)
