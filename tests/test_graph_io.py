@@ -126,7 +126,8 @@ SAMPLES = dict(step=STEP, time=0.08, dt=0.02, shard_id=1, dimension=2, num_field
 
 
 def samples(msg):
-    return samples_from_message(msg, shard_id=1, step=STEP, rows=3 * int(COUNTS[1]), num_fields=3, dim=2)
+    return samples_from_message(msg, shard_id=1, step=STEP, count=int(COUNTS[1]), rows=3 * int(COUNTS[1]),
+                                num_fields=3, dim=2)
 
 
 def test_flow_samples_come_back_as_sent(msgs):
@@ -143,7 +144,9 @@ BAD_SAMPLES = {
     "dt-nan": (dict(dt=math.nan), "dt nan not finite and positive"),
     "dt-inf": (dict(dt=math.inf), "dt inf not finite and positive"),
     "time-nan": (dict(time=math.nan), "time nan .* not finite and positive"),
-    "short": (dict(values=np.zeros(26)), "values has 26 entries, expected 27"),
+    "odd": (dict(values=np.zeros(26)), "values has 26 entries, expected rows × 3 with 6 ≤ rows ≤ 9"),
+    "short": (dict(values=np.zeros(15)), "values has 15 entries, expected rows × 3 with 6 ≤ rows ≤ 9"),
+    "other-layout": (dict(values=np.zeros(24)), "values has 8 rows, the SampleRequest of step 4 asked for 9"),
     "nan": (dict(values=(4, np.nan)), "values holds non-finite values"),
     "inf": (dict(values=(26, -np.inf)), "values holds non-finite values"),
     "stale": (dict(step=STEP - 1), "stale step 3; the node is at step 4"),

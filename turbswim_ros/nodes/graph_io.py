@@ -206,10 +206,13 @@ def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.nd
     return positions
 
 
-def samples_from_message(msg: Any, *, shard_id: int, step: int, rows: int,
+def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int, rows: int,
                          num_fields: int, dim: int) -> np.ndarray:
-    """The ``(rows, num_fields)`` samples of a FlowSamples addressed to this ``dim``-D shard at ``step``
-    (``rows``: the positions of the shard's SampleRequest)."""
+    """The ``(rows, num_fields)`` samples of a FlowSamples addressed to this ``dim``-D shard of ``count``
+    pairs at ``step`` (``rows``: the positions of the shard's SampleRequest of that step).
+
+    The contents are checked first against any step's layout (``2·count ≤ rows ≤ 3·count``), then
+    the step, then the rows against this step's request: a stale message is told as stale."""
     if int(msg.shard_id) != shard_id:
         raise Rejected(f"shard_id {msg.shard_id}, this shard is {shard_id}")
     if int(msg.num_fields) != num_fields:
@@ -218,10 +221,15 @@ def samples_from_message(msg: Any, *, shard_id: int, step: int, rows: int,
         raise Rejected(f"dimension {msg.dimension}, but this is a {dim}D flow's shard")
     if not (math.isfinite(msg.dt) and msg.dt > 0 and math.isfinite(msg.time)):
         raise Rejected(f"time {msg.time} / dt {msg.dt} not finite and positive")
-    _length("values", msg.values, rows * num_fields)
+    size = len(msg.values)
+    if not (size % num_fields == 0 and 2 * count * num_fields <= size <= 3 * count * num_fields):
+        raise Rejected(f"values has {size} entries, expected rows × {num_fields} with {2 * count} ≤ rows ≤ "
+                       f"{3 * count}")
     samples = ndarray_from_field(msg.values, np.float64, columns=num_fields)
     _finite("values", samples)
     check_step(int(msg.step), step)
+    if len(samples) != rows:
+        raise Rejected(f"values has {len(samples)} rows, the SampleRequest of step {step} asked for {rows}")
     return samples
 
 

@@ -143,7 +143,8 @@ class Swimmer(GraphNode):
             if self.samples is not None and int(msg.step) == self.step:
                 raise Rejected("a second FlowSamples for this step")
             samples_from_message(msg, shard_id=self.shard_id, step=self.step,
-                                 rows=self.shard.sample_rows, num_fields=self.num_fields, dim=self.dim)
+                                 count=self.shard.num_local, rows=self.shard.sample_rows,
+                                 num_fields=self.num_fields, dim=self.dim)
         except Rejected as exc:
             self.drop(what, str(exc), topics.flow_samples(self.shard_id))
             return
