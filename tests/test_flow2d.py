@@ -66,7 +66,7 @@ def test_nonlinear_term_is_the_dealiased_advection_computed_independently():
     shape = g.physical_shape
 
     def physical(a: np.ndarray) -> np.ndarray:
-        return np.fft.irfftn(a, s=shape)
+        return np.fft.irfftn(a, s=shape, axes=tuple(range(len(shape))))
 
     u, v = physical(1j * g.k[1] * psi), physical(-1j * g.k[0] * psi)
     wx, wy = physical(1j * g.k[0] * w), physical(1j * g.k[1] * w)
