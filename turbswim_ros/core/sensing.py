@@ -23,7 +23,8 @@ from .random_streams import draw_state, uniform_at
 from .states import control_row, state_row
 
 __all__ = ["ARRIVED", "CHANGED", "CHOOSE", "TERMINAL", "FIXED_ACTION", "EPSILON_GREEDY", "EPSILON_GREEDY_RANDOM_TIE",
-           "Policy", "Population", "PopulationArrays", "SenseConstants", "SenseOutput", "copy_rows", "sense_kernel"]
+           "Policy", "Population", "PopulationArrays", "SenseConstants", "SenseOutput", "copy_row", "copy_rows",
+           "sense_kernel"]
 
 # Per-master flags of one sense pass (:func:`sense_kernel`).
 ARRIVED, CHANGED, TERMINAL, CHOOSE = 1, 2, 4, 8
@@ -118,7 +119,7 @@ def _store_direction(d0: float, d1: float, d2: float, distance: float, out: np.n
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple) -> None:
+def copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple) -> None:
     """Row i of ``to`` := row i of ``source``: position, p̂, target, clock, history, frozen flag.
 
     The slave := master re-initialisation, written once: where a pair of
@@ -145,7 +146,7 @@ def _copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tupl
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def copy_rows(to: PopulationArrays, source: PopulationArrays, rows: np.ndarray, dims: tuple) -> None:
     for i in rows:
-        _copy_row(to, source, i, dims)
+        copy_row(to, source, i, dims)
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

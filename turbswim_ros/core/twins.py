@@ -36,7 +36,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .sensing import _copy_row, copy_rows
+from .sensing import copy_row, copy_rows
 
 __all__ = ["part_pairs", "sample_layout", "write_twins"]
 
@@ -70,7 +70,7 @@ def _part_pairs(master, slave, target_direction, target_bits, control_bits, twin
         if not same:   # the slave's own row: its master's before the step, ô = its T̂, the master's samples
             twin[i] = False
             parted += 1
-            _copy_row(slave, master, i, dims)
+            copy_row(slave, master, i, dims)
             for k in range(len(dims)):
                 s_control[i, k] = target_direction[i, k]
                 s_velocity[i, k] = m_velocity[i, k]
