@@ -187,6 +187,8 @@ def shared_point_cost(sweep, args: argparse.Namespace, config: dict) -> float:
         c["run"], c["graph"] = dict(config["run"]), dict(config.get("graph") or {})
         configs.append(c)
     group = SharedFlowEngines(configs)
+    for engine in group.engines:
+        follow_q(engine, args.q)
     print(f"{len(grid)} points on one DNS: " + ", ".join(p.name for p in grid), flush=True)
     with tempfile.TemporaryDirectory() as folder, ExitStack() as stack:
         recorders = [stack.enter_context(EngineRecorder(Path(folder) / f"{k}.mcap", engine,
