@@ -125,8 +125,8 @@ def copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple
     The slave := master re-initialisation, written once: where a pair of
     twins parts (:func:`.twins.part_pairs`; a state change or a release makes
     the pair twins) and where the twins' rows are written for a reader
-    (:func:`.twins.write_twins`). The slave continues the master's path, so it takes the master's previous
-    sample (u, ω, ô at ``X_{n−1}``) for the multistep extrapolation of
+    (:func:`.twins.write_twins`). The slave continues the master's path, so
+    it takes the master's previous sample (u, ω, ô at ``X_{n−1}``) for the multistep extrapolation of
     :func:`.swimmers.advance_population`. Its own ô (its T̂) continues the
     master's previous ô where the master swam along T̂; with the internal
     controllers it is 90° or more away from it otherwise, and is then held

@@ -426,7 +426,7 @@ def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample
     # loop ran 2-3x slower (the arrays passed per row).
     dt, half, multistep, half_ratio, swim, q, length = constants
     for i in range(position.shape[0]):
-        if skip[i]:    # a slave that takes its master's step (core/twins.py)
+        if skip[i]:    # a slave that is its master (a twin, core/twins.py): not computed
             continue
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
             frozen[i] = False
@@ -460,7 +460,7 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_sam
     float64 (bool for the flags). One numba loop with per-swimmer arithmetic
     only, so the result of a swimmer does not depend on the batch. Rows where
     ``skip`` (bool, optional) is set are left as they are, flags included: the
-    slaves that take their master's step (:mod:`.twins`).
+    slaves that are their master (twins, :mod:`.twins`), not computed.
     """
     constants = step_constants(dt, previous_dt, swim_speed, reorientation_time, length)
     dim = position.shape[1]
