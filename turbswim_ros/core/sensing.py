@@ -126,11 +126,11 @@ def copy_row(to: PopulationArrays, source: PopulationArrays, i: int, dims: tuple
     twins parts (:func:`.twins.part_pairs`; a state change or a release makes
     the pair twins) and where the twins' rows are written for a reader
     (:func:`.twins.write_twins`). The slave continues the master's path, so
-    it takes the master's previous sample (u, ω, ô at ``X_{n−1}``) for the multistep extrapolation of
-    :func:`.swimmers.advance_population`. Its own ô (its T̂) continues the
-    master's previous ô where the master swam along T̂; with the internal
-    controllers it is 90° or more away from it otherwise, and is then held
-    for one step (:data:`.swimmers.CONTROL_CONTINUITY`).
+    it takes the master's previous sample (u, ω, ô at ``X_{n−1}``) for the
+    multistep extrapolation of :func:`.swimmers.advance_population`. Its own
+    ô (its T̂) continues the master's previous ô where the master swam along
+    T̂; with the internal controllers it is 90° or more away from it
+    otherwise, and is then held for one step (:data:`.swimmers.CONTROL_CONTINUITY`).
     """
     for k in range(len(dims)):
         to.position[i, k] = source.position[i, k]
