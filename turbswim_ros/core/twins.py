@@ -60,7 +60,6 @@ def sample_layout(twin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _part_pairs(master, slave, target_direction, target_bits, control_bits, twin, every, dims):
     m_frozen, m_velocity, m_vorticity = master.frozen, master.velocity, master.vorticity
     s_control, s_velocity, s_vorticity = slave.control, slave.velocity, slave.vorticity
-    parted = 0
     for i in range(twin.shape[0]):
         if not twin[i] or (m_frozen[i] and not every):  # a frozen pair (a release) sits still: ô is not read
             continue
@@ -69,30 +68,28 @@ def _part_pairs(master, slave, target_direction, target_bits, control_bits, twin
             same &= control_bits[i, k] == target_bits[i, k]
         if not same:   # the slave's own row: its master's before the step, ô = its T̂, the master's samples
             twin[i] = False
-            parted += 1
             copy_row(slave, master, i, dims)
             for k in range(len(dims)):
                 s_control[i, k] = target_direction[i, k]
                 s_velocity[i, k] = m_velocity[i, k]
             for k in range(m_vorticity.shape[1]):
                 s_vorticity[i, k] = m_vorticity[i, k]
-    return parted
 
 
 def part_pairs(master, slave, target_direction: np.ndarray, twin: np.ndarray, dims: tuple, *,
-               every: bool = False) -> int:
+               every: bool = False) -> None:
     """Before the step: the twins whose master's ô is not its T̂ (``target_direction``, at sensing) part.
 
     ``master``, ``slave``: :class:`.sensing.PopulationArrays` after the sense
     pass; ``twin`` (bool, per pair) is updated in place. A parting slave's row
     is written from its master's as it stands before the step (X, p̂, target,
     clock, history, flags), with the master's samples and ô = T̂: what it
-    would hold had it been computed all along. Returns how many pairs parted.
+    would hold had it been computed all along.
     Rare (a fraction of the state changes), so the rows are copied one by one.
     ``every=True`` parts every pair (the reference the shortcut is tested against).
     """
-    return int(_part_pairs(master, slave, target_direction, target_direction.view(np.int64),
-                           master.control.view(np.int64), twin, bool(every), dims))
+    _part_pairs(master, slave, target_direction, target_direction.view(np.int64),
+                master.control.view(np.int64), twin, bool(every), dims)
 
 
 def write_twins(master, slave, twin: np.ndarray, dims: tuple) -> None:

@@ -174,6 +174,15 @@ def _length(name: str, values: Any, expected: int) -> None:
         raise Rejected(f"{name} has {len(values)} entries, expected {expected}")
 
 
+def _shard_rows(name: str, values: Any, count: int, columns: int) -> None:
+    """``values`` must hold the rows of some shard block of ``count`` pairs: ``2·count ≤ rows ≤ 3·count``
+    (masters, the slaves apart from their master, naive; ``core/twins.py``) of ``columns`` each."""
+    size = len(values)
+    if not (size % columns == 0 and 2 * count * columns <= size <= 3 * count * columns):
+        raise Rejected(f"{name} has {size} entries, expected rows × {columns} with {2 * count} ≤ rows ≤ "
+                       f"{3 * count} (masters, the slaves apart from their master, naive)")
+
+
 def check_step(step: int, expected: int) -> None:
     """A message's iteration must be the one the node is at (checked after its contents)."""
     if step != expected:
@@ -187,7 +196,7 @@ def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.nd
 
     A shard of ``count`` swimmer pairs asks for ``2·count ≤ rows ≤ 3·count``
     positions: its masters and naive swimmers, and the slaves apart from their
-    master (a slave at its master's position takes the master's sample,
+    master (a slave that is its master's copy takes the master's sample,
     ``core/twins.py``).
     """
     shard = int(msg.shard_id)
@@ -195,10 +204,7 @@ def positions_from_request(msg: Any, *, num_shards: int, dim: int, counts: np.nd
         raise Rejected(f"shard_id {shard} outside [0, {num_shards - 1}]")
     if int(msg.dimension) != dim:
         raise Rejected(f"dimension {msg.dimension}, the flow has {dim}")
-    count, size = int(counts[shard]), len(msg.positions)
-    if not (size % dim == 0 and 2 * count * dim <= size <= 3 * count * dim):
-        raise Rejected(f"positions has {size} entries, expected rows × {dim} with {2 * count} ≤ rows ≤ "
-                       f"{3 * count} (masters, the slaves apart from their master, naive)")
+    _shard_rows("positions", msg.positions, int(counts[shard]), dim)
     positions = ndarray_from_field(msg.positions, np.float64, columns=dim)
     _finite("positions", positions)
     if positions.size and (positions.min() < -length or positions.max() > 2 * length):
@@ -221,10 +227,7 @@ def samples_from_message(msg: Any, *, shard_id: int, step: int, count: int, rows
         raise Rejected(f"dimension {msg.dimension}, but this is a {dim}D flow's shard")
     if not (math.isfinite(msg.dt) and msg.dt > 0 and math.isfinite(msg.time)):
         raise Rejected(f"time {msg.time} / dt {msg.dt} not finite and positive")
-    size = len(msg.values)
-    if not (size % num_fields == 0 and 2 * count * num_fields <= size <= 3 * count * num_fields):
-        raise Rejected(f"values has {size} entries, expected rows × {num_fields} with {2 * count} ≤ rows ≤ "
-                       f"{3 * count}")
+    _shard_rows("values", msg.values, count, num_fields)
     samples = ndarray_from_field(msg.values, np.float64, columns=num_fields)
     _finite("values", samples)
     check_step(int(msg.step), step)
