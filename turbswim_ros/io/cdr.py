@@ -27,9 +27,10 @@ One table (:func:`layout`) turns the id into the ``struct`` byte-order
 character and the largest alignment, and the encoder, the decoder and the
 peeks all align with it.
 
-* :class:`NumpyCdrEncoder` writes a primitive array as one ``ndarray.tobytes()``
-  and a scalar with one ``struct`` call, where ``mcap-ros2-support``'s dynamic
-  serializer converts and writes element by element: on an engine run of the
+* :class:`NumpyCdrEncoder` takes a primitive array's memory as it is and a
+  scalar with one ``struct`` call, and joins the parts once (one copy of each
+  array), where ``mcap-ros2-support``'s dynamic serializer converts and
+  writes element by element: on an engine run of the
   quick sweep (2,000 + 2,000 swimmers, 128²) that serializer was the largest
   single cost of an iteration, larger than the DNS step. Its output is the same
   bytes (tested on every message type of the package). :class:`MessageEncoder`
@@ -237,10 +238,50 @@ def _field_value(value: Any, name: str) -> Any:
     return getattr(value, name, None)
 
 
-def _align(out: bytearray, size: int) -> None:
-    pad = -(len(out) - 4) % size
-    if pad:
-        out += bytes(pad)
+_ZEROS = tuple(bytes(k) for k in range(8))
+
+
+class _Payload:
+    """A payload being written: its parts and its length so far, joined once at the end.
+
+    A payload of large arrays grown in a ``bytearray`` and copied out to
+    ``bytes`` cost ≈ 0.8 ms for a 0.5 MB FlowSamples (the growth and the
+    copies of fresh memory), where one ``bytes.join`` over the parts, each
+    array's memory taken as it is, costs ≈ 0.02 ms: the graph sends two such
+    payloads per shard and iteration. Offsets (for alignment) count from the
+    start of the payload, header included.
+    """
+
+    __slots__ = ("parts", "size")
+
+    def __init__(self, header: bytes) -> None:
+        self.parts: list[Any] = [header]
+        self.size = len(header)
+
+    def add(self, data: Any) -> None:
+        """Append ``data`` (bytes, or a 1-D ``uint8`` array whose memory is copied at the join)."""
+        self.parts.append(data)
+        self.size += len(data)
+
+    def align(self, size: int) -> None:
+        """Zero padding to a multiple of ``size`` counted from the encapsulation header's end."""
+        pad = -(self.size - 4) % size
+        if pad:
+            self.add(_ZEROS[pad])
+
+    def reserve_u32(self) -> tuple[int, int]:
+        """Room for a ``uint32`` written later (:meth:`patch`): (part index, offset)."""
+        where = (len(self.parts), self.size)
+        self.add(_ZEROS[4])
+        return where
+
+    def patch(self, where: tuple[int, int], data: bytes) -> None:
+        self.parts[where[0]] = data
+
+    def join(self, multiple: int = 1) -> bytes:
+        """The payload as one ``bytes``, zero-padded to a multiple of ``multiple`` bytes."""
+        pad = -self.size % multiple
+        return b"".join(self.parts + [bytes(pad)] if pad else self.parts)
 
 
 class NumpyCdrEncoder:
@@ -266,13 +307,17 @@ class NumpyCdrEncoder:
         self._root_plan = _plans(specs, root, self._layout)
 
     def __call__(self, record: Any) -> bytes:
-        out = bytearray(self._header)
-        self._write(self._root_plan, record, out)
-        return bytes(out)
+        return self.encode(record)
 
-    def _write(self, plan: Plan, value: Any, out: bytearray) -> None:
+    def encode(self, record: Any, multiple: int = 1) -> bytes:
+        """The payload of ``record``, zero-padded to a multiple of ``multiple`` bytes."""
+        out = _Payload(self._header)
+        self._write(self._root_plan, record, out)
+        return out.join(multiple)
+
+    def _write(self, plan: Plan, value: Any, out: _Payload) -> None:
         if not plan:                               # rosidl's placeholder member of an empty message
-            out.append(0)
+            out.add(_ZEROS[1])
             return
         for name, kind, what, fixed, align in plan:
             item = _field_value(value, name)
@@ -281,14 +326,14 @@ class NumpyCdrEncoder:
                 if fixed is not None and array.size != fixed:
                     raise ValueError(f"field {name!r} is a fixed array of {fixed}, got {array.size} values")
                 if fixed is None:
-                    _align(out, 4)
-                    out += self._u32.pack(array.size)
+                    out.align(4)
+                    out.add(self._u32.pack(array.size))
                 if array.size:
-                    _align(out, align)
-                    out += array.tobytes()
+                    out.align(align)
+                    out.add(array.view(np.uint8))   # ravel(): contiguous, so a view of its bytes
             elif kind == _SCALAR:
-                _align(out, align)
-                out += _converted(0 if item is None else item, what, name).tobytes()
+                out.align(align)
+                out.add(_converted(0 if item is None else item, what, name).tobytes())
             elif kind == _STRING:
                 self._string(item, out)
             elif kind == _NESTED:
@@ -297,19 +342,18 @@ class NumpyCdrEncoder:
                 self._collection(name, kind, what, fixed, item, out)
 
     def _collection(self, name: str, kind: int, what: Plan | None, fixed: int | None, item: Any,
-                    out: bytearray) -> None:
+                    out: _Payload) -> None:
         """An array of strings or messages: DHEADER (XCDR2), length (sequences), elements."""
         items = [item] if isinstance(item, str) else list(item or [])
         if fixed is not None and len(items) > fixed:
             raise ValueError(f"field {name!r} is a fixed array of {fixed}, got {len(items)} values")
         dheader = None
         if self._layout.xcdr2:
-            _align(out, 4)
-            dheader = len(out)
-            out += bytes(4)
+            out.align(4)
+            dheader = out.reserve_u32()
         if fixed is None:
-            _align(out, 4)
-            out += self._u32.pack(len(items))
+            out.align(4)
+            out.add(self._u32.pack(len(items)))
         else:
             items += ["" if kind == _STRINGS else None] * (fixed - len(items))
         for element in items:
@@ -318,14 +362,14 @@ class NumpyCdrEncoder:
             else:
                 self._write(what, element, out)     # type: ignore[arg-type]
         if dheader is not None:
-            self._u32.pack_into(out, dheader, len(out) - dheader - 4)
+            out.patch(dheader, self._u32.pack(out.size - dheader[1] - 4))
 
-    def _string(self, text: Any, out: bytearray) -> None:
+    def _string(self, text: Any, out: _Payload) -> None:
         data = ("" if text is None else str(text)).encode("utf-8")
-        _align(out, 4)
-        out += self._u32.pack(len(data) + 1)
-        out += data
-        out.append(0)
+        out.align(4)
+        out.add(self._u32.pack(len(data) + 1))
+        out.add(data)
+        out.add(_ZEROS[1])
 
 
 _LIMITS = {np.dtype(order + code): np.iinfo(code)
@@ -366,8 +410,7 @@ class MessageEncoder:
         if encoder is None:
             encoder = NumpyCdrEncoder(full, schema_text(full))
             self._encoders[full] = encoder
-        data = encoder(record)
-        return data + bytes(-len(data) % 4)
+        return encoder.encode(record, multiple=4)
 
 
 # ---------------------------------------------------------------------------- decoding
