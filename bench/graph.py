@@ -14,6 +14,7 @@ publishing, learning, logging), and the engine's own split, both per step.
 Ends with ``ratio: <graph / in-process>``, the worse of 1 and 2 shards (target >= 0.7).
 
     tools/env.sh python bench/graph.py [--n 256] [--swimmers 10000] [--steps 300] [--warmup 50]
+        [--flow-thread on|off]
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from paper_point import cpu_model  # noqa: E402
 from turbswim_ros.core.engine import Engine  # noqa: E402
 
 PROGRESS = re.compile(r"^\[learner\] t = .* step\s+(\d+) ")
@@ -79,10 +81,11 @@ def time_engine(n: int, swimmers: int, steps: int, warmup: int) -> tuple[float, 
     return steps / elapsed, parts
 
 
-def time_graph(n: int, swimmers: int, shards: int, steps: int, warmup: int, folder: Path
-               ) -> tuple[float, dict[str, str]]:
+def time_graph(n: int, swimmers: int, shards: int, steps: int, warmup: int, folder: Path,
+               flow_thread: bool = False) -> tuple[float, dict[str, str]]:
     """(steps/s after the warm-up, each node's closing timing line) of the node graph."""
     body = config(n, swimmers)
+    body["run"]["flow_thread"] = flow_thread
     body["graph"] = {"max_steps": steps + warmup, "progress_interval": 25, "log_samples_interval": 0,
                      "swimmer_states_interval": 0, "snapshot_interval": 0, "checkpoint_interval": 0,
                      "timeout_s": 120.0}
@@ -127,12 +130,15 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--swimmers", type=int, default=10_000)
     parser.add_argument("--steps", type=int, default=300, help="timed iterations (after the warm-up)")
     parser.add_argument("--warmup", type=int, default=50)
+    parser.add_argument("--flow-thread", choices=("on", "off"), default="off",
+                        help="run.flow_thread of the graph: its flow_solver steps the DNS in a thread "
+                             "while it waits for and serves the shards (the engine stays one thread)")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"graph bench: {args.n}² DNS, {args.swimmers} smart + {args.swimmers} naive swimmers, "
-          f"{args.steps} timed steps after {args.warmup}; ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}",
-          flush=True)
+          f"{args.steps} timed steps after {args.warmup}; graph run.flow_thread {args.flow_thread}; "
+          f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}; CPU {cpu_model()}", flush=True)
 
     engine_rates, engine_parts = [], None
     rate, engine_parts = time_engine(args.n, args.swimmers, args.steps, args.warmup)
@@ -141,7 +147,8 @@ def main(argv: list[str] | None = None) -> float:
     graph_rates = {}
     with tempfile.TemporaryDirectory(prefix="turbswim-bench-") as tmp:
         for shards in (1, 2):
-            rate, nodes = time_graph(args.n, args.swimmers, shards, args.steps, args.warmup, Path(tmp))
+            rate, nodes = time_graph(args.n, args.swimmers, shards, args.steps, args.warmup, Path(tmp),
+                                     flow_thread=args.flow_thread == "on")
             graph_rates[shards] = rate
             print(f"node graph, {shards} shard(s): {rate:.1f} steps/s", flush=True)
             for node, timing in sorted(nodes.items()):

@@ -316,15 +316,20 @@ def assert_logs_hold_the_same_messages(graph_log: Path, engine_log: Path) -> Non
             assert g[node] == e[node], f"parameters of {node} differ between the logs"
 
 
-def test_the_study_log_level_is_one_policy_for_graph_and_engine(run_built, ros_built, tmp_path):
+@pytest.mark.parametrize("flow_thread", [False, True], ids=["dns_after", "dns_ahead"])
+def test_the_study_log_level_is_one_policy_for_graph_and_engine(run_built, ros_built, tmp_path, flow_thread):
     """graph.log_level study: the graph's log holds the engine's messages (no StateChanges, Q every
-    log_q_interval iterations and the first and last)."""
+    log_q_interval iterations and the first and last). With ``run.flow_thread`` the flow solver steps
+    the DNS in a thread while it waits for the shards and serves them from a copy of the fields: the
+    same messages (the engine here steps its flow after the swimmers, in one thread)."""
     from turbswim_ros.core.engine import Engine
     from turbswim_ros.io.engine_log import EngineRecorder
 
     study = {"log_level": "study", "log_q_interval": 25, "log_samples_interval": 0}
-    folder = run_graph(run_built, tmp_path, "study", "--shards", "2", graph=study)
+    folder = run_graph(run_built, tmp_path, "study", "--shards", "2", graph=study,
+                       sections={"run": {"flow_thread": flow_thread}})
     config = {key: dict(value) for key, value in BASE.items()}
+    config["run"]["flow_thread"] = flow_thread     # the run section's record: the graph's
     config["graph"] = {**GRAPH, **study}
     config["num_shards"] = 2
     engine_log = tmp_path / "engine_study.mcap"

@@ -179,5 +179,25 @@ def test_flow_side_announces_time_dt_and_final_then_advances():
         side.advance()
 
 
+@pytest.mark.parametrize("dim, gradient", [(2, False), (2, True), (3, True)])
+def test_held_fields_sample_what_the_flow_sampled_after_it_steps_on(dim, gradient):
+    """FlowSide.hold: the samples of iteration n taken from the copy, after the DNS has stepped to
+    t_{n+1}, are bitwise what FlowSide.sample gave at t_n (the graph's flow solver stepping ahead)."""
+    from turbswim_ros.core.flow import Flow
+
+    flow = Flow({"dimension": dim, "n": 16, "seed": 3})
+    side = FlowSide(flow, RunClock(end_time=1.0), gradient=gradient)
+    positions = np.random.default_rng(5).uniform(-1.0, 7.0, (57, dim))
+    side.begin()
+    held = side.hold()
+    before = side.sample(positions)
+    side.advance()
+    moved = side.sample(positions)
+    after = held.sample(positions)
+    assert after.shape == before.shape == (57, (dim + (1 if dim == 2 else 3)) + (dim * dim if gradient else 0))
+    assert np.array_equal(after, before), "the held fields' samples differ from the flow's at t_n"
+    assert not np.array_equal(moved, before), "the flow did not step on: the test would prove nothing"
+
+
 def test_merge_of_no_batches_is_empty():
     assert len(merge_arrivals([])) == 0

@@ -38,7 +38,7 @@ from .learner import Learner
 from .qlearning import StateChanges
 from .shard import Arrivals
 
-__all__ = ["ArrivalJoiner", "FlowSide", "IterationResult", "IterationStart", "LearnerSide",
+__all__ = ["ArrivalJoiner", "FlowSide", "HeldFields", "IterationResult", "IterationStart", "LearnerSide",
            "ProtocolError", "RunClock", "ShardReport", "merge_arrivals", "reference_scales", "reward_bound"]
 
 
@@ -117,6 +117,13 @@ class FlowSide:
         gradient = self.flow.sample_velocity_gradient(positions)
         return np.concatenate([samples, gradient.reshape(len(samples), -1)], axis=1)
 
+    def hold(self) -> "HeldFields":
+        """The fields the samples of the current iteration come from, copied (:class:`HeldFields`):
+        the DNS may then step on to ``t_{n+1}`` before the positions of ``X_n`` arrive."""
+        fields = np.array(self.flow.sampling_fields())
+        gradient = np.array(self.flow.velocity_gradient_fields()) if self.gradient else None
+        return HeldFields(fields, gradient, float(self.flow.length))
+
     def advance(self) -> None:
         """Step the DNS by ``dt_n``; unless that was the last iteration, compute ``dt_{n+1}``."""
         if self.current is None or self.current.step != self.step:
@@ -138,6 +145,33 @@ class FlowSide:
             raise ProtocolError(f"iteration {self.step}: the leader is not the same flow one iteration on")
         self.step += 1
         self.dt = leader.dt
+
+
+@dataclass(frozen=True)
+class HeldFields:
+    """A copy of the physical fields of a flow at ``t_n`` (:meth:`FlowSide.hold`): ``u`` and ``ω``
+    (:meth:`~.flow.Flow.sampling_fields`) and, when the samples carry it, ``∂u_i/∂x_j``
+    (:meth:`~.flow.Flow.velocity_gradient_fields`).
+
+    :meth:`sample` interpolates them exactly as :meth:`FlowSide.sample` interpolates the
+    flow's own buffers, so the samples are bitwise the same whether the DNS has
+    meanwhile stepped on or not: the graph's flow solver steps the DNS of iteration
+    ``n`` while it waits for the shards' positions (``nodes/flow_solver.py``).
+    """
+
+    fields: np.ndarray
+    gradient: np.ndarray | None
+    length: float
+
+    def sample(self, positions: np.ndarray) -> np.ndarray:
+        """What :meth:`FlowSide.sample` gave at ``positions`` when these fields were held."""
+        from .sampling import interpolate
+
+        samples = interpolate(self.fields, positions, self.length)
+        if self.gradient is None:
+            return samples
+        gradient = interpolate(self.gradient, positions, self.length)
+        return np.concatenate([samples, gradient.reshape(len(samples), -1)], axis=1)
 
 
 @dataclass(frozen=True)

@@ -50,9 +50,10 @@ RUN_PARAMETERS: tuple[Parameter, ...] = (
               "statistics (u_rms, ω_rms set V_s and B)", unit="time", low=0.0, low_open=True),
     Parameter("cache_dir", "cache", "folder of spun-up flows (flow_state 'auto')", kind="str"),
     Parameter("diagnostics_interval", 200, "steps between recorded flow diagnostics", kind="int", low=1),
-    Parameter("flow_thread", False, "in-process engine: take each DNS step in a thread of its own "
-              "while the swimmers sense, learn and advance (bitwise the same run; faster only where a "
-              "core is free: slower where every core is busy)", kind="bool"),
+    Parameter("flow_thread", False, "take each DNS step in a thread of its own: in the engine while "
+              "the swimmers sense, learn and advance, in the graph's flow_solver while it waits for and "
+              "serves the shards' requests (bitwise the same run; faster only where a core is free: "
+              "slower where every core is busy)", kind="bool"),
     Parameter("output", "runs", "folder under which the run folder is created", kind="str"),
     Parameter("name", "run", "name of the run folder", kind="str"),
 )

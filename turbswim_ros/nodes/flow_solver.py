@@ -18,10 +18,20 @@ iteration), ``/clock = t_n``, diagnostics with E(k) every
 ``dt_{n+1}``, while the shards integrate their swimmers (the flow never
 depends on them). The last iteration is the one with ``t_n + dt_n >= t_0 +
 run.duration·τ_Ω`` (the engine's rule) or ``n + 1 == graph.max_steps``.
+
+With ``run.flow_thread: true`` the DNS of iteration ``n`` does not wait for the
+shards: the fields at ``t_n`` (and what iteration ``n`` publishes of them:
+diagnostics, snapshot) are copied (:meth:`~turbswim_ros.core.iteration.FlowSide.hold`)
+and the step to ``t_{n+1}`` runs in a thread of its own
+(:class:`~turbswim_ros.core.flow_thread.FlowStepper`) while this node waits for
+the requests of iteration ``n`` and serves them from the copy: the same
+messages, bitwise, in the same order. It pays where the node has a core of its
+own; on two cores shared with a learner and a shard it does not (docs/performance.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from typing import Any, Sequence
 
@@ -32,9 +42,11 @@ from std_msgs.msg import String
 from .. import topics
 from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
+from ..core.flow_thread import FlowStepper
 from ..core.iteration import FlowSide, RunClock, reference_scales
 from ..core.params import ParameterError
 from ..core.shard import needs_velocity_gradient, shard_bounds
+from ..core.stopwatch import Stopwatch
 from ..io.log_policy import LoggingPolicy
 from ..io.records import (clock_record, flow_diagnostics_record, parameters_record, reference_record,
                           vorticity_snapshot_record)
@@ -63,6 +75,7 @@ class FlowSolver(GraphNode):
         self.timeout_s, self.startup_timeout_s = graph["timeout_s"], graph["startup_timeout_s"]
         self.max_steps = graph["max_steps"]
         self.policy = LoggingPolicy.from_sections(run, graph)
+        self.dns_ahead = bool(run["flow_thread"])      # the DNS steps while the shards' requests come
 
         self.flow = self._build_flow(run, given["flow"])
         self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
@@ -145,6 +158,28 @@ class FlowSolver(GraphNode):
                                     f"(graph.clock_observers; {count() - 1} matched)")
 
     # -- the lockstep --------------------------------------------------------
+    def _serve(self, n: int, start: Any, held: Any, diagnostics: Any, snapshot: Any) -> None:
+        """Iteration ``n`` once every shard has asked: each shard's FlowSamples (from ``held``, the
+        flow's fields at ``t_n``), ``/clock = t_n``, the diagnostics and snapshot of ``t_n`` if due."""
+        missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
+        self.spin_until(lambda: len(self.requests) == self.num_shards,
+                        lambda: f"SampleRequest(step {n}) from every shard (missing {missing()})")
+        for shard in range(self.num_shards):
+            with self.timed("sample"):
+                samples = held.sample(self.requests[shard])
+            with self.timed("publish"):
+                record = flow_samples_record(n, start.time, start.dt, shard, samples, self.u_rms,
+                                             self.omega_rms, start.final, self.dim)
+                self.send(self.sample_publishers[shard], record)
+        with self.timed("diagnostics"):
+            self.send(self.clock_publisher, clock_record(start.time))
+            if diagnostics is not None:
+                self.send(self.diagnostics_publisher, diagnostics)
+            if snapshot is not None:
+                self.send(self.snapshot_publisher, snapshot)
+        self.requests.clear()
+        self.step = n + 1
+
     def run(self) -> None:
         flow, policy = self.flow, self.policy
         missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
@@ -161,34 +196,36 @@ class FlowSolver(GraphNode):
         self._wait_observers(self.sections["graph"]["clock_observers"])
         gradient = needs_velocity_gradient(self.sections["swimmers"])   # surfing, or observed
         side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient)
-        while True:
-            n = side.step
-            if n == 1:
-                self.reset_timings()             # the closing line covers iterations 1 ... end
-            self.spin_until(lambda: len(self.requests) == self.num_shards,
-                            lambda: f"SampleRequest(step {n}) from every shard (missing {missing()})")
-            start = side.begin()
-            for shard in range(self.num_shards):
-                with self.timed("sample"):
-                    samples = side.sample(self.requests[shard])
-                with self.timed("publish"):
-                    record = flow_samples_record(n, start.time, start.dt, shard, samples, self.u_rms,
-                                                 self.omega_rms, start.final, self.dim)
-                    self.send(self.sample_publishers[shard], record)
-            with self.timed("diagnostics"):
-                self.send(self.clock_publisher, clock_record(start.time))
-                if policy.diagnostics(n):
-                    k, E = flow.spectrum()
-                    diag = {**flow.diagnostics(), "time": start.time, "dt": start.dt}
-                    self.send(self.diagnostics_publisher, flow_diagnostics_record(diag, k, E, n))
-                if policy.snapshot(n):
-                    self.send(self.snapshot_publisher, vorticity_snapshot_record(flow, n, self.decimation))
-            self.requests.clear()
-            self.step = n + 1
-            with self.timed("dns"):
-                side.advance()               # overlaps with the shards' sensing and integration
-            if start.final:
-                break
+        stepper, watch = FlowStepper(threaded=True), Stopwatch()      # used where dns_ahead
+        try:
+            while True:
+                n = side.step
+                if n == 1:
+                    self.reset_timings()             # the closing line covers iterations 1 ... end
+                    watch.reset()
+                start = side.begin()
+                ahead = self.dns_ahead and not start.final
+                with self.timed("prepare"):
+                    # What iteration n publishes of the flow at t_n, taken before the DNS moves on.
+                    held = side.hold() if ahead else side
+                    diagnostics = snapshot = None
+                    if policy.diagnostics(n):
+                        k, E = flow.spectrum()
+                        diag = {**flow.diagnostics(), "time": start.time, "dt": start.dt}
+                        diagnostics = flow_diagnostics_record(diag, k, E, n)
+                    if policy.snapshot(n):
+                        snapshot = vorticity_snapshot_record(flow, n, self.decimation)
+                with stepper.advancing(side, watch) if ahead else contextlib.nullcontext():
+                    self._serve(n, start, held, diagnostics, snapshot)   # the DNS steps meanwhile
+                if not ahead:
+                    with self.timed("dns"):
+                        side.advance()           # overlaps with the shards' sensing and integration
+                if start.final:
+                    break
+        finally:
+            stepper.close()
+        for part, seconds in watch.seconds.items():    # the DNS thread's step, and the waits for it
+            self.seconds[{"flow step": "dns", "flow wait": "dns_wait"}[part]] = seconds
         self.send(self.clock_publisher, clock_record(flow.time))     # the end, t_N
         self.spin_for(0.3)           # take (and count) what still waits in the readers: no shard asks now
         self.get_logger().info(f"done: {self.step} steps, t = {flow.time:.6g}; "
