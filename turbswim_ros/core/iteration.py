@@ -111,17 +111,19 @@ class FlowSide:
     def sample(self, positions: np.ndarray) -> np.ndarray:
         """``u`` and ``ω`` at ``positions`` (columns of :meth:`~.flow.Flow.sample`) at ``t_n``, then
         ``∂u_i/∂x_j`` (row-major, dim² columns) when asked (:func:`~.shard.sample_width`)."""
-        samples = self.flow.sample(positions)
-        if not self.gradient:
-            return samples
-        gradient = self.flow.sample_velocity_gradient(positions)
-        return np.concatenate([samples, gradient.reshape(len(samples), -1)], axis=1)
+        return self._fields(copy=False).sample(positions)
 
     def hold(self) -> "HeldFields":
         """The fields the samples of the current iteration come from, copied (:class:`HeldFields`):
         the DNS may then step on to ``t_{n+1}`` before the positions of ``X_n`` arrive."""
-        fields = np.array(self.flow.sampling_fields())
-        gradient = np.array(self.flow.velocity_gradient_fields()) if self.gradient else None
+        return self._fields(copy=True)
+
+    def _fields(self, copy: bool) -> "HeldFields":
+        """The flow's sampling fields at its current time (and its velocity gradient when the
+        samples carry it): views of its buffers, valid until its next step, or copies."""
+        take = np.array if copy else np.asarray
+        fields = take(self.flow.sampling_fields())
+        gradient = take(self.flow.velocity_gradient_fields()) if self.gradient else None
         return HeldFields(fields, gradient, float(self.flow.length))
 
     def advance(self) -> None:
@@ -153,10 +155,10 @@ class HeldFields:
     (:meth:`~.flow.Flow.sampling_fields`) and, when the samples carry it, ``∂u_i/∂x_j``
     (:meth:`~.flow.Flow.velocity_gradient_fields`).
 
-    :meth:`sample` interpolates them exactly as :meth:`FlowSide.sample` interpolates the
-    flow's own buffers, so the samples are bitwise the same whether the DNS has
-    meanwhile stepped on or not: the graph's flow solver steps the DNS of iteration
-    ``n`` while it waits for the shards' positions (``nodes/flow_solver.py``).
+    :meth:`FlowSide.sample` samples the flow's own buffers through this class, so the
+    samples of a held copy are bitwise the same whether the DNS has meanwhile stepped
+    on or not: the graph's flow solver steps the DNS of iteration ``n`` while it waits
+    for the shards' positions (``nodes/flow_solver.py``, ``run.flow_thread``).
     """
 
     fields: np.ndarray
@@ -164,7 +166,8 @@ class HeldFields:
     length: float
 
     def sample(self, positions: np.ndarray) -> np.ndarray:
-        """What :meth:`FlowSide.sample` gave at ``positions`` when these fields were held."""
+        """The fields at ``positions`` (``(count, dim)``): bi/trilinear (:func:`.sampling.interpolate`),
+        the gradient's dim² columns (row-major ``∂u_i/∂x_j``) after u and ω."""
         from .sampling import interpolate
 
         samples = interpolate(self.fields, positions, self.length)
