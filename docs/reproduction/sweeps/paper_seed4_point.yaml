@@ -1,0 +1,33 @@
+# One point of the paper's 2D grid alone (config/sweep_paper.yaml), to measure what a
+# point costs on one core: seed 4 at the inset point (Ṽ_s, B̃) = (1, 0.5), in one
+# process with nothing beside it (points_per_process: 1, no DNS thread). Same name
+# and parameters as the paper sweep, so the point lands in its folder.
+#
+#   tools/env.sh python -P -m turbswim_ros.cli.sweep run docs/reproduction/sweeps/paper_seed4_point.yaml
+#
+# 1 point × 1,000 τ_Ω at 256² with 10,000 + 10,000 swimmers.
+sweep:
+  name: paper
+  output: runs/sweeps
+  runner: engine
+  processes: 1
+  points_per_process: 1
+  swim_speed_ratios: [1.0]
+  reorientation_ratios: [0.5]
+  seeds: [4]
+  training_tau: 600.0
+  measurement_tau: 400.0
+  n: 256
+  num_swimmers: 10000
+  cache_dir: cache
+  diagnostics_interval: 5000
+  swimmer_state_interval: 20000
+  inset_swim_speed_ratio: 1.0
+  inset_reorientation_ratio: 0.5
+base:
+  graph: {log_level: study}
+  run: {flow_state: auto, spinup_time: 40.0, spinup_average: 20.0}
+  flow: {dimension: 2, nu: 0.002, alpha: 0.05}
+  swimmers: {controller: adversarial_q}
+  states: {omega0_ratio: 1.0}
+  learning: {learning_rate: 0.01, discount: 0.99, epsilon: 0.001, update_rule: one_random, q_initial: 0.0, tie_break: random}
