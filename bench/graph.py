@@ -11,7 +11,7 @@ timed block after a warm-up. Where the time goes: each node's closing log line
 (seconds per activity: waiting for peers, DNS, sampling, sensing, integration,
 publishing, learning, logging), and the engine's own split, both per step.
 
-Ends with ``ratio: <graph / in-process>``, the worse of 1 and 2 shards (target >= 0.7).
+Ends with ``ratio: <graph / in-process>``, the worse of 1 and 2 shards (target >= 1.0, #14).
 
     tools/env.sh python bench/graph.py [--n 256] [--swimmers 10000] [--steps 300] [--warmup 50]
         [--flow-thread on|off]

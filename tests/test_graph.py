@@ -384,8 +384,12 @@ def wait_for_lockstep(process: subprocess.Popen, step: int = 40, timeout: float 
     assert process.poll() is None, "the graph ended before it was interrupted:\n" + "".join(lines[-50:])
 
 
-def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_path):
-    config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20})
+@pytest.mark.parametrize("flow_thread", [False, True], ids=["dns_after", "dns_ahead"])
+def test_sigint_leaves_a_decodable_log(spawn_built, run_built, ros_built, tmp_path, flow_thread):
+    """Ctrl-C: every node stops with status 130 and the log decodes; with ``run.flow_thread`` the
+    flow solver's DNS thread is waited for, not left running."""
+    config = write_config(tmp_path, {"run": {"flow_thread": flow_thread}},
+                          graph={"max_steps": 0, "progress_interval": 20})
     process = spawn_built(launch_command(config, tmp_path / "runs", "interrupted", "--shards", "2"))
     folder = tmp_path / "runs" / "interrupted"
     wait_for_lockstep(process)

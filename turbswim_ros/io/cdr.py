@@ -276,6 +276,7 @@ class _Payload:
         return where
 
     def patch(self, where: tuple[int, int], data: bytes) -> None:
+        """Write the reserved ``uint32`` at ``where`` (:meth:`reserve_u32`): ``data``, its 4 bytes."""
         self.parts[where[0]] = data
 
     def join(self, multiple: int = 1) -> bytes:
