@@ -12,7 +12,7 @@
 # (slower in total than one after the other here). The 12 points of a seed on
 # one DNS (points_per_process: 12) cost each ≈ 1/1.5 of a point alone
 # (bench/paper_point.py --share 12). Measured again 2026-12-24 (quiet, with
-# the twins of docs/swimmers.md): a point alone 11.3 min; two points on one
+# the twins of docs/swimmers.md): a point alone 10.7-11.3 min; two points on one
 # DNS with run.flow_thread: true, 10.7 min each; rows of four on one DNS
 # 28.7-29.4 min (docs/reproduction.md 5.5-5.7). The paper's own δt = 5·10⁻⁴
 # (flow.dt_max: 0.0005) would cost ≈ 12× more.
