@@ -151,14 +151,15 @@ class FlowSide:
 
 @dataclass(frozen=True)
 class HeldFields:
-    """A copy of the physical fields of a flow at ``t_n`` (:meth:`FlowSide.hold`): ``u`` and ``ω``
+    """The physical fields a flow's samples at ``t_n`` come from: ``u`` and ``ω``
     (:meth:`~.flow.Flow.sampling_fields`) and, when the samples carry it, ``∂u_i/∂x_j``
-    (:meth:`~.flow.Flow.velocity_gradient_fields`).
+    (:meth:`~.flow.Flow.velocity_gradient_fields`); views of the flow's buffers
+    (:meth:`FlowSide.sample`) or a copy (:meth:`FlowSide.hold`).
 
-    :meth:`FlowSide.sample` samples the flow's own buffers through this class, so the
-    samples of a held copy are bitwise the same whether the DNS has meanwhile stepped
-    on or not: the graph's flow solver steps the DNS of iteration ``n`` while it waits
-    for the shards' positions (``nodes/flow_solver.py``, ``run.flow_thread``).
+    Both sample through this class, so the samples of a held copy are bitwise the
+    same whether the DNS has meanwhile stepped on or not: the graph's flow solver
+    steps the DNS of iteration ``n`` while it waits for the shards' positions
+    (``nodes/flow_solver.py``, ``run.flow_thread``).
     """
 
     fields: np.ndarray
