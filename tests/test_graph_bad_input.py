@@ -53,6 +53,42 @@ BAD_PARAMETERS = [
 ]
 
 
+HALF_BUILT = r'''
+import rclpy
+from turbswim_ros.core.params import ParameterError
+from turbswim_ros.nodes.runner import GraphNode, run_node
+
+seen = []
+
+class HalfBuilt(GraphNode):
+    """A node whose constructor fails after the node exists (as a shard with a bad shard_id)."""
+
+    def __init__(self, stop):
+        super().__init__("half_built", stop)
+        raise ParameterError("parameter 'shard_id' = 5 is invalid: allowed an integer in [0, 1]")
+
+    def destroy_node(self):
+        seen.append(rclpy.ok())                  # is the context still up while it is destroyed?
+        return super().destroy_node()
+
+status = run_node("half_built", HalfBuilt, ["half_built"])
+print("status", status, "destroyed", seen)
+'''
+
+
+def test_a_node_whose_constructor_raises_is_destroyed_before_rclpy_shuts_down(run_built, ros_built, tmp_path):
+    """A ParameterError in a node's __init__ leaves a half-built node (in a cycle with its executor):
+    run_node destroys it while the context is up, not the garbage collector after rclpy's shutdown
+    (where a node's teardown once segfaulted, exit -11 after its start-up error was printed)."""
+    script = tmp_path / "half_built.py"
+    script.write_text(HALF_BUILT, encoding="utf-8")
+    result = run_built(["python", "-P", str(script)], timeout=60)
+    assert result.returncode == 0, f"the script failed:\n{result.stdout}\n{result.stderr[-3000:]}"
+    assert "invalid parameter: parameter 'shard_id'" in result.stderr, result.stderr
+    assert "status 2 destroyed [True]" in result.stdout, (
+        f"the half-built node must be destroyed once, with the context up: {result.stdout!r}")
+
+
 def test_invalid_parameters_stop_each_node_at_start_up(ros_built, spawn_built, tmp_path):
     started = []
     for k, (node, sections, extra, name, allowed) in enumerate(BAD_PARAMETERS):

@@ -35,6 +35,7 @@ back and the exit is bounded (``lifetime.guard_exit``).
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -94,6 +95,7 @@ class StopFlag:
         self.signal: int | None = None
         self._shielded = 0
         self._pending = False
+        self.node: Any = None          # the GraphNode built with this flag, even one whose __init__ raised
 
     def __bool__(self) -> bool:
         return self.signal is not None
@@ -130,6 +132,7 @@ class GraphNode(Node):
     def __init__(self, name: str, stop: StopFlag, **kwargs: Any) -> None:
         super().__init__(name, automatically_declare_parameters_from_overrides=True, **kwargs)
         self.stop = stop
+        stop.node = self               # run_node destroys it even if a subclass's __init__ raises
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
         self.timeout_s = 60.0
@@ -525,11 +528,19 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
                 traceback.print_exc()
                 status = status or EXIT_ERROR
         guard_exit()                                    # files closed: what is left must not hang
-        if node is not None:
+        # A constructor that raised (a ParameterError) leaves a half-built node, kept alive by the
+        # cycle with its executor: destroy it now, while the context is up, not whenever the
+        # garbage collector reaches it after rclpy's shutdown (a start-up error once ended in a
+        # segfault, status -11, after its message had been printed).
+        built = node if node is not None else stop.node
+        if built is not None:
             try:
-                node.destroy_node()
+                built.destroy_node()
             except Exception:
                 pass
+        del built, node
+        stop.node = None
+        gc.collect()
         rclpy.try_shutdown()
     release_orphan_watchdog()                           # ended on its own (node_main skips atexit)
     return status
