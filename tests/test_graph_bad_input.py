@@ -89,6 +89,54 @@ def test_a_node_whose_constructor_raises_is_destroyed_before_rclpy_shuts_down(ru
         f"the half-built node must be destroyed once, with the context up: {result.stdout!r}")
 
 
+HUNG_TEARDOWN = r"""
+import ctypes, sys
+from turbswim_ros import lifetime
+from turbswim_ros.core.params import ParameterError
+from turbswim_ros.nodes.runner import GraphNode, run_node
+
+lifetime.TEARDOWN_S = 1.0
+FAIL = sys.argv[1] == "parameter"
+
+class HungTeardown(GraphNode):
+    # A node whose destruction hangs in C holding the GIL, as rclpy's destroy_node once did in Fast DDS.
+
+    def __init__(self, stop):
+        super().__init__("hung_teardown", stop)
+        if FAIL:
+            raise ParameterError("parameter 'shard_id' = 5 is invalid: allowed an integer in [0, 1]")
+
+    def run(self):
+        print("done")                           # left in the buffer: the exit must flush it
+
+    def destroy_node(self):
+        ctypes.PyDLL(None).sleep(120)           # no Python handler, thread or signal runs from here
+
+status = run_node("hung_teardown", HungTeardown, ["hung_teardown"])
+print("returned", status)                       # never reached: the teardown never ends
+"""
+
+
+@pytest.mark.parametrize("case, expected", [("done", 0), ("parameter", 2)])
+def test_a_node_whose_teardown_hangs_ends_with_the_status_of_its_work(run_built, ros_built, tmp_path, case, expected):
+    """Law: once its files are closed, a node's exit status is its work's, even if rclpy's teardown
+    hangs in C with the GIL held (a CI swimmer said "done", then ended -14 by the exit alarm in
+    destroy_node): past lifetime.TEARDOWN_S a libc timer thread ends it with that status."""
+    script = tmp_path / "hung_teardown.py"
+    script.write_text(HUNG_TEARDOWN, encoding="utf-8")
+    started = time.monotonic()
+    result = run_built(["python", "-P", str(script), case], timeout=90)
+    took = time.monotonic() - started
+    assert result.returncode == expected, (f"a hung teardown after {case!r} ended with {result.returncode}, "
+                                           f"expected {expected}:\n{result.stdout}\n{result.stderr[-3000:]}")
+    assert took < 25, f"the hung teardown was ended after {took:.1f} s (the alarm's 30 s, not TEARDOWN_S's 1 s)"
+    assert "returned" not in result.stdout, result.stdout
+    if case == "done":
+        assert "done" in result.stdout, result.stdout
+    else:
+        assert "invalid parameter: parameter 'shard_id'" in result.stderr, result.stderr
+
+
 def test_invalid_parameters_stop_each_node_at_start_up(ros_built, spawn_built, tmp_path):
     started = []
     for k, (node, sections, extra, name, allowed) in enumerate(BAD_PARAMETERS):

@@ -240,3 +240,25 @@ def test_an_orphan_whose_main_thread_never_takes_the_notice_is_ended_by_its_watc
     assert [t.name for t in traces] == [f"turbswim_orphan_{pid}.txt"], traces
     text = traces[0].read_text()
     assert "Timeout (" in text and "stuck_in_c" in text, text
+
+
+HOLDS_THE_GIL = textwrap.dedent("""
+    import ctypes, sys
+    from turbswim_ros import lifetime
+
+    assert lifetime.exit_after(60.0, 9)            # re-armed below: one timer, the later time and status
+    assert lifetime.exit_after(float(sys.argv[1]), int(sys.argv[2]))
+    ctypes.PyDLL(None).sleep(120)                  # a C call that keeps the GIL: no Python runs again
+""")
+
+
+@pytest.mark.parametrize("status", [0, 2])
+def test_exit_after_ends_a_process_whose_main_thread_holds_the_gil_with_the_given_status(status):
+    """Law: ``exit_after`` needs neither the GIL nor the main thread (rclpy's node destruction can hang
+    in Fast DDS holding both); re-arming keeps one timer, with the new time and status."""
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", HOLDS_THE_GIL, "0.5", str(status)],
+                          capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - started
+    assert done.returncode == status, (done.returncode, done.stderr)
+    assert 0.5 <= took < 20, f"ended after {took:.1f} s, armed for 0.5 s"

@@ -25,7 +25,10 @@ meaning (a second one from a person escalates).
 :func:`guard_exit` is for executables whose files are closed: the teardown of
 rclpy and DDS runs in C++, where Python's signal handlers never run (an
 orphaned swimmer once spun there for minutes with its SIGTERM ignored; DDS
-participants are known to hang now and then in their destruction).
+participants are known to hang now and then in their destruction). Past
+:data:`TEARDOWN_S` such a process ends with the status its work earned
+(:func:`exit_after`: a libc timer thread, which needs neither the GIL nor the
+main thread), not with a signal's.
 
 An orphan's whole way out is bounded too: from the notice (or from the moment
 the parent watch sees the launcher gone, whichever is first: the watch arms it
@@ -52,12 +55,15 @@ import time
 from typing import Any, Callable
 
 __all__ = ["EXIT_GUARD_S", "ORPHAN_EXIT_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "WATCH_INTERVAL_S",
-           "die_with_parent", "guard_exit", "orphan_trace_path", "release_orphan_watchdog"]
+           "TEARDOWN_S", "die_with_parent", "exit_after", "guard_exit", "orphan_trace_path", "release_orphan_watchdog"]
 
 #: Environment variable by which a launcher tells the processes it starts its process id.
 PARENT_ENV = "TURBSWIM_PARENT_PID"
 #: Seconds an executable may take to exit once its work is done (then SIGALRM ends it).
 EXIT_GUARD_S = 30
+#: Seconds rclpy's and DDS's teardown may take once the files are closed; then the process ends with
+#: its own status (:func:`exit_after`), well before :data:`EXIT_GUARD_S`'s alarm.
+TEARDOWN_S = 10.0
 #: Seconds an orphan has, from its launcher's death, to end on its own (then a watchdog ends it, status 1).
 ORPHAN_EXIT_S = 25
 #: Seconds between two looks of the parent watch (:func:`die_with_parent`'s second way to the notice).
@@ -198,16 +204,89 @@ def _release_orphan_watchdog() -> None:
     _orphan_trace = None
 
 
-def guard_exit(seconds: int = EXIT_GUARD_S) -> None:
-    """From now on SIGINT/SIGTERM end the process at once, and SIGALRM ends it after ``seconds``.
+def guard_exit(status: int | None = None, seconds: int | None = None, teardown_s: float | None = None) -> None:
+    """From now on SIGINT/SIGTERM end the process at once; with ``status``, the process ends with
+    it after ``teardown_s`` (default :data:`TEARDOWN_S`, :func:`exit_after`); SIGALRM ends it
+    after ``seconds`` (default :data:`EXIT_GUARD_S`) in any case.
 
     For executables only, once their files are closed: what remains (rclpy's and
     DDS's teardown) may hang in C++, where no Python handler runs. The parent-death
     notice is ignored from now on (its repeats, one per launcher thread, would
     otherwise end an orphan that is already on its way out); an orphan's watchdog
     (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside the alarm.
+    Calling it again re-arms both clocks.
+
+    A node whose work is done and whose files are closed must not fail because its
+    teardown hung: a CI run had a swimmer end by the alarm (status -14) after it had
+    said "done", its main thread in rclpy's ``destroy_node`` (which holds the GIL while
+    Fast DDS deletes the node), and an orphan of another graph ended by its watchdog
+    there. :func:`exit_after` ends such a process with its own status instead; the
+    alarm stays as the last resort where no libc timer can be armed.
     """
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
         signal.signal(signum, signal.SIG_DFL)
     signal.signal(PARENT_DEATH_SIGNAL, signal.SIG_IGN)
-    signal.alarm(int(seconds))
+    if status is not None:
+        exit_after(TEARDOWN_S if teardown_s is None else teardown_s, status)
+    signal.alarm(int(EXIT_GUARD_S if seconds is None else seconds))
+
+
+class _Sigevent(ctypes.Structure):
+    """``struct sigevent`` of glibc on 64-bit Linux (64 bytes), with ``SIGEV_THREAD``'s two fields."""
+    _fields_ = [("sigev_value", ctypes.c_void_p), ("sigev_signo", ctypes.c_int), ("sigev_notify", ctypes.c_int),
+                ("sigev_notify_function", ctypes.c_void_p), ("sigev_notify_attributes", ctypes.c_void_p),
+                ("_pad", ctypes.c_int * 8)]
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+_SIGEV_THREAD = 2
+_CLOCK_MONOTONIC = 1
+_exit_timer: Any = None          # the timer_t of exit_after, once created (re-armed, never a second one)
+
+
+def exit_after(seconds: float, status: int) -> bool:
+    """End the process with ``status`` (``_exit``) after ``seconds``, whatever its threads are doing.
+
+    The clock is a POSIX timer whose expiry runs libc's ``_exit(status)`` in a thread of
+    libc's own (``timer_create`` with ``SIGEV_THREAD``, the status passed as the timer's
+    ``sigval``): no Python code runs, so neither the GIL nor the main thread is needed. A
+    main thread stuck in a C call that holds the GIL (rclpy's node destruction in Fast DDS)
+    defeats Python's signal handlers, threads and ``faulthandler`` alike (the last can only
+    ``_exit(1)``); this keeps the status the node earned. Streams are flushed first (``_exit``
+    flushes nothing). Linux/glibc on a 64-bit machine only; returns whether the timer is armed.
+    Calling it again re-arms the one timer with the new time and status.
+    """
+    global _exit_timer
+    if not sys.platform.startswith("linux") or ctypes.sizeof(ctypes.c_void_p) != 8:
+        return False
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if _exit_timer is not None:
+            libc.timer_delete(_exit_timer)
+            _exit_timer = None
+        event = _Sigevent(sigev_value=int(status) & 0xFF, sigev_notify=_SIGEV_THREAD,
+                          sigev_notify_function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+        timer = ctypes.c_void_p()
+        if libc.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)) != 0:
+            return False
+        whole = int(seconds)
+        when = _Itimerspec(it_value=_Timespec(whole, max(int((seconds - whole) * 1e9), 0 if whole else 1)))
+        if libc.timer_settime(timer, 0, ctypes.byref(when), None) != 0:
+            libc.timer_delete(timer)
+            return False
+    except (OSError, AttributeError):
+        return False
+    _exit_timer = timer
+    return True

@@ -340,7 +340,7 @@ def main(args: Sequence[str] | None = None) -> int:
                "parameters:\n" + describe(PARAMETERS) + "\n\ndetails: docs/replay.md")
     parser.parse_args(remove_ros_args(argv)[1:])
     status = run_node(NODE_NAME, ReplayNode, argv)
-    guard_exit()
+    guard_exit(status)
     return status
 
 

@@ -491,7 +491,8 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     ``ParameterError`` at start-up gives status 2 with the parameter's name and
     range on stderr; :class:`GraphError` status 1; a signal stops the node
     cleanly (status 0). ``close()`` always runs; once it has, the teardown of the node and of
-    rclpy is bounded by :func:`~turbswim_ros.lifetime.guard_exit` (it can hang in DDS).
+    rclpy is bounded by :func:`~turbswim_ros.lifetime.guard_exit` (it can hang in DDS): past
+    ``lifetime.TEARDOWN_S`` the process ends with the status it had earned.
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -527,7 +528,7 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
             except Exception:
                 traceback.print_exc()
                 status = status or EXIT_ERROR
-        guard_exit()                                    # files closed: what is left must not hang
+        guard_exit(status)                              # files closed: a hung teardown ends with `status`
         # A constructor that raised (a ParameterError) leaves a half-built node, kept alive by the
         # cycle with its executor: destroy it now, while the context is up, not whenever the
         # garbage collector reaches it after rclpy's shutdown (a start-up error once ended in a
