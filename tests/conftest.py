@@ -85,6 +85,20 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"]
 
 
+def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    """Name every node whose teardown (rclpy, DDS) hung in this session: each was ended with the status
+    of its work (``turbswim_ros.lifetime.guard_exit``), so no test failed; its trace says where it hung."""
+    folder = Path(os.environ["ROS_LOG_DIR"])
+    traces = sorted(folder.glob("turbswim_teardown_*.txt")) if folder.is_dir() else []
+    if traces:
+        terminalreporter.section(f"{len(traces)} node teardown(s) hung, each ended with its work's status")
+        for path in traces:
+            lines = path.read_text(errors="replace").splitlines()
+            terminalreporter.write_line(f"{path}:")
+            for line in lines[:24]:
+                terminalreporter.write_line(f"  {line}")
+
+
 def built_environment_present() -> bool:
     """True when this process runs inside the built environment (``tools/env.sh``)."""
     prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)

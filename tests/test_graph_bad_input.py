@@ -82,11 +82,13 @@ def test_a_node_whose_constructor_raises_is_destroyed_before_rclpy_shuts_down(ru
     (where a node's teardown once segfaulted, exit -11 after its start-up error was printed)."""
     script = tmp_path / "half_built.py"
     script.write_text(HALF_BUILT, encoding="utf-8")
-    result = run_built(["python", "-P", str(script)], timeout=60)
+    logs = tmp_path / "ros_log"
+    result = run_built(["python", "-P", str(script)], timeout=60, env=dict(os.environ, ROS_LOG_DIR=str(logs)))
     assert result.returncode == 0, f"the script failed:\n{result.stdout}\n{result.stderr[-3000:]}"
     assert "invalid parameter: parameter 'shard_id'" in result.stderr, result.stderr
     assert "status 2 destroyed [True]" in result.stdout, (
         f"the half-built node must be destroyed once, with the context up: {result.stdout!r}")
+    assert not list(logs.glob("turbswim_*.txt")), "a teardown that ended on its own must leave no trace file"
 
 
 HUNG_TEARDOWN = r"""
@@ -124,13 +126,19 @@ def test_a_node_whose_teardown_hangs_ends_with_the_status_of_its_work(run_built,
     destroy_node): past lifetime.TEARDOWN_S a libc timer thread ends it with that status."""
     script = tmp_path / "hung_teardown.py"
     script.write_text(HUNG_TEARDOWN, encoding="utf-8")
+    logs = tmp_path / "ros_log"
     started = time.monotonic()
-    result = run_built(["python", "-P", str(script), case], timeout=90)
+    result = run_built(["python", "-P", str(script), case], timeout=90,
+                       env=dict(os.environ, ROS_LOG_DIR=str(logs)))
     took = time.monotonic() - started
     assert result.returncode == expected, (f"a hung teardown after {case!r} ended with {result.returncode}, "
                                            f"expected {expected}:\n{result.stdout}\n{result.stderr[-3000:]}")
     assert took < 25, f"the hung teardown was ended after {took:.1f} s (the alarm's 30 s, not TEARDOWN_S's 1 s)"
     assert "returned" not in result.stdout, result.stdout
+    traces = sorted(logs.glob("turbswim_teardown_*.txt"))
+    assert len(traces) == 1, f"a hung teardown must leave one trace in the ROS log folder: {traces}"
+    text = traces[0].read_text()
+    assert f"ended with status {expected}" in text and "Timeout (" in text and "destroy_node" in text, text
     if case == "done":
         assert "done" in result.stdout, result.stdout
     else:

@@ -55,7 +55,8 @@ import time
 from typing import Any, Callable
 
 __all__ = ["EXIT_GUARD_S", "ORPHAN_EXIT_S", "PARENT_DEATH_SIGNAL", "PARENT_ENV", "WATCH_INTERVAL_S",
-           "TEARDOWN_S", "die_with_parent", "exit_after", "guard_exit", "orphan_trace_path", "release_orphan_watchdog"]
+           "TEARDOWN_S", "die_with_parent", "exit_after", "guard_exit", "orphan_trace_path", "release_orphan_watchdog",
+           "teardown_trace_path"]
 
 #: Environment variable by which a launcher tells the processes it starts its process id.
 PARENT_ENV = "TURBSWIM_PARENT_PID"
@@ -149,7 +150,15 @@ def orphan_trace_path(pid: int | None = None) -> str:
     return os.path.join(folder, f"turbswim_orphan_{os.getpid() if pid is None else pid}.txt")
 
 
+def teardown_trace_path(pid: int | None = None) -> str:
+    """Where a process whose teardown outlasts most of :data:`TEARDOWN_S` leaves its threads' tracebacks
+    (:func:`guard_exit`): ``turbswim_teardown_<pid>.txt`` beside :func:`orphan_trace_path`'s file."""
+    return os.path.join(os.path.dirname(orphan_trace_path(pid)),
+                        f"turbswim_teardown_{os.getpid() if pid is None else pid}.txt")
+
+
 _orphan_trace: Any = None        # the open trace file while the orphan watchdog is armed
+_teardown_trace: Any = None      # the open trace file while guard_exit's teardown watch is armed
 # The notice's handler (main thread) and the parent watch both arm it; reentrant, because the
 # handler may run in the main thread while that thread is inside release_orphan_watchdog().
 _orphan_lock = threading.RLock()
@@ -167,6 +176,7 @@ def _arm_orphan_watchdog_once(seconds: float) -> None:
     global _orphan_trace
     if _orphan_trace is not None or _orphan_released:
         return
+    _release_teardown_trace()                   # faulthandler has one timer: the orphan's takes it
     path = orphan_trace_path()
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -182,8 +192,9 @@ def _arm_orphan_watchdog_once(seconds: float) -> None:
 
 
 def release_orphan_watchdog() -> None:
-    """The process ends now on its own: cancel the orphan watchdog and remove its unused trace file
-    (called at the interpreter's exit; call it before an ``os._exit``)."""
+    """The process ends now on its own: cancel the orphan watchdog and the teardown watch
+    (:func:`guard_exit`) and remove their unused trace files (called at the interpreter's exit;
+    call it before an ``os._exit``)."""
     global _orphan_released
     with _orphan_lock:
         _orphan_released = True
@@ -192,6 +203,7 @@ def release_orphan_watchdog() -> None:
 
 def _release_orphan_watchdog() -> None:
     global _orphan_trace
+    _release_teardown_trace()
     if _orphan_trace is None:
         return
     faulthandler.cancel_dump_traceback_later()
@@ -202,6 +214,45 @@ def _release_orphan_watchdog() -> None:
         except OSError:
             pass
     _orphan_trace = None
+
+
+def _release_teardown_trace() -> None:
+    """The teardown ended (or the orphan watchdog takes over): cancel its watch, remove its unused file."""
+    global _teardown_trace
+    if _teardown_trace is None:
+        return
+    faulthandler.cancel_dump_traceback_later()
+    _teardown_trace.close()
+    try:
+        os.unlink(_teardown_trace.name)
+    except OSError:
+        pass
+    _teardown_trace = None
+
+
+def _watch_teardown(seconds: float, status: int, end_s: float) -> None:
+    """Have ``faulthandler`` write every thread's traceback to :func:`teardown_trace_path` if the
+    teardown still runs after ``seconds`` (it needs no GIL): a hung teardown ends with its status
+    (:func:`exit_after`), and this file is what says it happened and where. Not while the orphan
+    watchdog holds faulthandler's one timer; removed when the process ends on its own."""
+    global _teardown_trace
+    with _orphan_lock:
+        if _orphan_trace is not None or _teardown_trace is not None:
+            return
+        path = teardown_trace_path()
+        try:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            _teardown_trace = open(path, "w", encoding="utf-8")
+            _teardown_trace.write(f"pid {os.getpid()} ({' '.join(sys.argv)[:500]}): its work ended with status "
+                                  f"{status} at {time.strftime('%Y-%m-%d %H:%M:%S')}; its teardown (rclpy, DDS) "
+                                  f"still ran {seconds:g} s later, where the tracebacks below say; it was "
+                                  f"ended with status {status} at {end_s:g} s\n")
+            _teardown_trace.flush()
+        except OSError:
+            _teardown_trace = None
+            return
+        faulthandler.dump_traceback_later(seconds, exit=False, file=_teardown_trace)
+        atexit.register(release_orphan_watchdog)   # an interpreter that ends on its own leaves no file
 
 
 def guard_exit(status: int | None = None, seconds: int | None = None, teardown_s: float | None = None) -> None:
@@ -220,14 +271,18 @@ def guard_exit(status: int | None = None, seconds: int | None = None, teardown_s
     teardown hung: a CI run had a swimmer end by the alarm (status -14) after it had
     said "done", its main thread in rclpy's ``destroy_node`` (which holds the GIL while
     Fast DDS deletes the node), and an orphan of another graph ended by its watchdog
-    there. :func:`exit_after` ends such a process with its own status instead; the
-    alarm stays as the last resort where no libc timer can be armed.
+    there. :func:`exit_after` ends such a process with its own status instead, and its
+    threads' tracebacks at 80 % of ``teardown_s`` go to :func:`teardown_trace_path` (removed
+    if the process ends before); the alarm stays as the last resort where no libc timer can
+    be armed.
     """
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
         signal.signal(signum, signal.SIG_DFL)
     signal.signal(PARENT_DEATH_SIGNAL, signal.SIG_IGN)
     if status is not None:
-        exit_after(TEARDOWN_S if teardown_s is None else teardown_s, status)
+        teardown_s = TEARDOWN_S if teardown_s is None else teardown_s
+        if exit_after(teardown_s, status):
+            _watch_teardown(0.8 * teardown_s, status, teardown_s)
     signal.alarm(int(EXIT_GUARD_S if seconds is None else seconds))
 
 
