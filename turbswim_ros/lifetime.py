@@ -177,15 +177,10 @@ def _arm_orphan_watchdog_once(seconds: float) -> None:
     if _orphan_trace is not None or _orphan_released:
         return
     _release_teardown_trace()                   # faulthandler has one timer: the orphan's takes it
-    path = orphan_trace_path()
-    try:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        _orphan_trace = open(path, "w", encoding="utf-8")
-        _orphan_trace.write(f"pid {os.getpid()} ({' '.join(sys.argv)[:500]}): its launcher died at "
-                            f"{time.strftime('%Y-%m-%d %H:%M:%S')}; tracebacks below (if any) say where "
-                            f"it was when its watchdog ended it, {seconds:g} s later\n")
-        _orphan_trace.flush()
-    except OSError:
+    _orphan_trace = _open_trace(orphan_trace_path(), f"its launcher died at {time.strftime('%Y-%m-%d %H:%M:%S')}; "
+                                f"tracebacks below (if any) say where it was when its watchdog ended it, "
+                                f"{seconds:g} s later")
+    if _orphan_trace is None:
         _orphan_trace = sys.__stderr__          # no log folder: the tracebacks go to stderr (maybe lost)
     faulthandler.dump_traceback_later(seconds, exit=True, file=_orphan_trace)
     atexit.register(release_orphan_watchdog)    # an interpreter that ends on its own leaves no file
@@ -204,30 +199,40 @@ def release_orphan_watchdog() -> None:
 def _release_orphan_watchdog() -> None:
     global _orphan_trace
     _release_teardown_trace()
-    if _orphan_trace is None:
-        return
-    faulthandler.cancel_dump_traceback_later()
-    if _orphan_trace is not sys.__stderr__:
-        _orphan_trace.close()
-        try:
-            os.unlink(_orphan_trace.name)
-        except OSError:
-            pass
-    _orphan_trace = None
+    _orphan_trace = _discard_trace(_orphan_trace)
 
 
 def _release_teardown_trace() -> None:
     """The teardown ended (or the orphan watchdog takes over): cancel its watch, remove its unused file."""
     global _teardown_trace
-    if _teardown_trace is None:
-        return
-    faulthandler.cancel_dump_traceback_later()
-    _teardown_trace.close()
+    _teardown_trace = _discard_trace(_teardown_trace)
+
+
+def _open_trace(path: str, what: str) -> Any:
+    """A trace file for ``faulthandler`` at ``path``, headed by this process and ``what`` happened;
+    ``None`` where it cannot be written."""
     try:
-        os.unlink(_teardown_trace.name)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        trace = open(path, "w", encoding="utf-8")
+        trace.write(f"pid {os.getpid()} ({' '.join(sys.argv)[:500]}): {what}\n")
+        trace.flush()
     except OSError:
-        pass
-    _teardown_trace = None
+        return None
+    return trace
+
+
+def _discard_trace(trace: Any) -> None:
+    """Cancel faulthandler's timer that writes to ``trace`` (if any) and remove the unused file; ``None``."""
+    if trace is None:
+        return None
+    faulthandler.cancel_dump_traceback_later()
+    if trace is not sys.__stderr__:
+        trace.close()
+        try:
+            os.unlink(trace.name)
+        except OSError:
+            pass
+    return None
 
 
 def _watch_teardown(seconds: float, status: int, end_s: float) -> None:
@@ -239,17 +244,11 @@ def _watch_teardown(seconds: float, status: int, end_s: float) -> None:
     with _orphan_lock:
         if _orphan_trace is not None or _teardown_trace is not None:
             return
-        path = teardown_trace_path()
-        try:
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            _teardown_trace = open(path, "w", encoding="utf-8")
-            _teardown_trace.write(f"pid {os.getpid()} ({' '.join(sys.argv)[:500]}): its work ended with status "
-                                  f"{status} at {time.strftime('%Y-%m-%d %H:%M:%S')}; its teardown (rclpy, DDS) "
-                                  f"still ran {seconds:g} s later, where the tracebacks below say; it was "
-                                  f"ended with status {status} at {end_s:g} s\n")
-            _teardown_trace.flush()
-        except OSError:
-            _teardown_trace = None
+        _teardown_trace = _open_trace(teardown_trace_path(), (
+            f"its work ended with status {status} at {time.strftime('%Y-%m-%d %H:%M:%S')}; its teardown "
+            f"(rclpy, DDS) still ran {seconds:g} s later, where the tracebacks below say; it was ended with "
+            f"status {status} at {end_s:g} s"))
+        if _teardown_trace is None:
             return
         faulthandler.dump_traceback_later(seconds, exit=False, file=_teardown_trace)
         atexit.register(release_orphan_watchdog)   # an interpreter that ends on its own leaves no file

@@ -492,7 +492,8 @@ def run_node(program: str, factory: Callable[[StopFlag], Any], args: Sequence[st
     range on stderr; :class:`GraphError` status 1; a signal stops the node
     cleanly (status 0). ``close()`` always runs; once it has, the teardown of the node and of
     rclpy is bounded by :func:`~turbswim_ros.lifetime.guard_exit` (it can hang in DDS): past
-    ``lifetime.TEARDOWN_S`` the process ends with the status it had earned.
+    ``lifetime.TEARDOWN_S`` the process ends with the status it had earned. That clock stays
+    armed when this returns: the caller ends the process (``node_main``: ``os._exit``).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
