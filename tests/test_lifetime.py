@@ -262,3 +262,29 @@ def test_exit_after_ends_a_process_whose_main_thread_holds_the_gil_with_the_give
     took = time.monotonic() - started
     assert done.returncode == status, (done.returncode, done.stderr)
     assert 0.5 <= took < 20, f"ended after {took:.1f} s, armed for 0.5 s"
+
+
+ORPHAN_IN_TEARDOWN_CHILD = textwrap.dedent("""
+    import ctypes, sys, time
+    from turbswim_ros import lifetime
+
+    lifetime.ORPHAN_EXIT_S = 20.0                  # the watchdog alone would end it after 20 s, status 1
+    stopped = []
+    assert lifetime.die_with_parent(lambda: stopped.append(True))
+    print("ready", flush=True)
+    while not stopped:
+        time.sleep(0.01)
+    lifetime.guard_exit(0, teardown_s=float(sys.argv[2]))   # its files are closed: the teardown's clock
+    ctypes.PyDLL(None).sleep(120)                  # the teardown hangs in C, the GIL held
+""")
+
+
+def test_an_orphan_whose_teardown_hangs_ends_by_the_teardown_clock_and_leaves_only_its_trace(tmp_path, monkeypatch):
+    """Law: once an orphan's files are closed, the teardown's clock replaces the orphan watchdog: it ends
+    after ``teardown_s`` (not ORPHAN_EXIT_S) and leaves the teardown trace, no half-written orphan trace."""
+    pid, gone, traces = orphan_end(ORPHAN_IN_TEARDOWN_CHILD, tmp_path, 1.0, monkeypatch)
+    assert gone < 1.0 + 10, f"the orphan hung in its teardown was ended after {gone:.1f} s (its watchdog's 20 s?)"
+    assert traces == [], f"an orphan that ended by its teardown clock left {[t.read_text() for t in traces]}"
+    teardown = sorted((tmp_path / "ros_log").glob("turbswim_teardown_*.txt"))
+    assert [t.name for t in teardown] == [f"turbswim_teardown_{pid}.txt"], teardown
+    assert "ended with status 0" in teardown[0].read_text()

@@ -30,7 +30,8 @@ participants are known to hang now and then in their destruction). Past
 (:func:`exit_after`: a libc timer thread, which needs neither the GIL nor the
 main thread), not with a signal's.
 
-An orphan's whole way out is bounded too: from the notice (or from the moment
+An orphan's whole way out is bounded too (until its files are closed: then
+:func:`guard_exit`'s clock takes over): from the notice (or from the moment
 the parent watch sees the launcher gone, whichever is first: the watch arms it
 itself, so a main thread stuck in a C call, where no Python handler ever runs,
 cannot keep it alive) it has :data:`ORPHAN_EXIT_S` to end on its own (a node stops at its next safe point
@@ -176,7 +177,6 @@ def _arm_orphan_watchdog_once(seconds: float) -> None:
     global _orphan_trace
     if _orphan_trace is not None or _orphan_released:
         return
-    _release_teardown_trace()                   # faulthandler has one timer: the orphan's takes it
     _orphan_trace = _open_trace(orphan_trace_path(), f"its launcher died at {time.strftime('%Y-%m-%d %H:%M:%S')}; "
                                 f"tracebacks below (if any) say where it was when its watchdog ended it, "
                                 f"{seconds:g} s later")
@@ -238,12 +238,14 @@ def _discard_trace(trace: Any) -> None:
 def _watch_teardown(seconds: float, status: int, end_s: float) -> None:
     """Have ``faulthandler`` write every thread's traceback to :func:`teardown_trace_path` if the
     teardown still runs after ``seconds`` (it needs no GIL): a hung teardown ends with its status
-    (:func:`exit_after`), and this file is what says it happened and where. Not while the orphan
-    watchdog holds faulthandler's one timer; removed when the process ends on its own."""
-    global _teardown_trace
+    (:func:`exit_after`), and this file is what says it happened and where; removed when the
+    process ends on its own. The teardown's clock replaces the orphan watchdog (faulthandler has
+    one timer): an orphan whose files are closed ends by it as well, with no orphan trace left
+    behind, and the watchdog is never armed again."""
+    global _teardown_trace, _orphan_released
     with _orphan_lock:
-        if _orphan_trace is not None or _teardown_trace is not None:
-            return
+        _orphan_released = True
+        _release_orphan_watchdog()              # the orphan's trace and an earlier teardown's
         _teardown_trace = _open_trace(teardown_trace_path(), (
             f"its work ended with status {status} at {time.strftime('%Y-%m-%d %H:%M:%S')}; its teardown "
             f"(rclpy, DDS) still ran {seconds:g} s later, where the tracebacks below say; it was ended with "
@@ -262,9 +264,10 @@ def guard_exit(status: int | None = None, seconds: int | None = None, teardown_s
     For executables only, once their files are closed: what remains (rclpy's and
     DDS's teardown) may hang in C++, where no Python handler runs. The parent-death
     notice is ignored from now on (its repeats, one per launcher thread, would
-    otherwise end an orphan that is already on its way out); an orphan's watchdog
-    (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside the alarm.
-    Calling it again re-arms both clocks.
+    otherwise end an orphan that is already on its way out). Without ``status`` an
+    orphan's watchdog (armed at its notice, :data:`ORPHAN_EXIT_S`) keeps running beside
+    the alarm; with it the teardown's clock replaces the watchdog. Calling it again
+    re-arms the clocks.
 
     A node whose work is done and whose files are closed must not fail because its
     teardown hung: a CI run had a swimmer end by the alarm (status -14) after it had
