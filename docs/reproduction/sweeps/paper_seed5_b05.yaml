@@ -1,7 +1,7 @@
 # A fifth seed of the B̃ = 0.5 row of the paper's 2D grid (config/sweep_paper.yaml)
 # (same name and parameters, so its points land in the paper sweep's folder and
-# count there; the rest of seeds of the full file resume on top of it; the DNS step in a thread of its own,
-# run.flow_thread: true, bitwise the same runs, outside the points' config hash).
+# count there), the DNS step in a thread of its own (run.flow_thread: true;
+# bitwise the same runs, outside the points' config hash).
 #
 #   tools/env.sh python -P -m turbswim_ros.cli.sweep run docs/reproduction/sweeps/paper_seed5_b05.yaml
 #
