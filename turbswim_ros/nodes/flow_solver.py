@@ -31,7 +31,6 @@ own; on two cores shared with a learner and a shard it does not (docs/performanc
 
 from __future__ import annotations
 
-import contextlib
 import sys
 from typing import Any, Sequence
 
@@ -158,12 +157,15 @@ class FlowSolver(GraphNode):
                                     f"(graph.clock_observers; {count() - 1} matched)")
 
     # -- the lockstep --------------------------------------------------------
+    def _missing_shards(self) -> list[int]:
+        """The shards whose SampleRequest of the current step has not come yet."""
+        return sorted(set(range(self.num_shards)) - set(self.requests))
+
     def _serve(self, n: int, start: Any, held: Any, diagnostics: Any, snapshot: Any) -> None:
         """Iteration ``n`` once every shard has asked: each shard's FlowSamples (from ``held``, the
         flow's fields at ``t_n``), ``/clock = t_n``, the diagnostics and snapshot of ``t_n`` if due."""
-        missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
-        self.spin_until(lambda: len(self.requests) == self.num_shards,
-                        lambda: f"SampleRequest(step {n}) from every shard (missing {missing()})")
+        self.spin_until(lambda: len(self.requests) == self.num_shards, lambda: (
+            f"SampleRequest(step {n}) from every shard (missing {self._missing_shards()})"))
         for shard in range(self.num_shards):
             with self.timed("sample"):
                 samples = held.sample(self.requests[shard])
@@ -182,7 +184,7 @@ class FlowSolver(GraphNode):
 
     def run(self) -> None:
         flow, policy = self.flow, self.policy
-        missing = lambda: sorted(set(range(self.num_shards)) - set(self.requests))  # noqa: E731
+        missing = self._missing_shards
         # The shards ask only once they have built their swimmers and met the learner: wait while
         # the missing ones are up (a shard started late, a slow start), not past one that is absent.
         self.wait_for_start(lambda: len(self.requests) == self.num_shards,
@@ -196,7 +198,9 @@ class FlowSolver(GraphNode):
         self._wait_observers(self.sections["graph"]["clock_observers"])
         gradient = needs_velocity_gradient(self.sections["swimmers"])   # surfing, or observed
         side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient)
-        stepper, watch = FlowStepper(threaded=True), Stopwatch()      # used where dns_ahead
+        # The DNS step of iteration n: in a thread while the requests are served (dns_ahead), else
+        # after them, while the shards integrate; the last one always after them.
+        steppers, watch = {True: FlowStepper(threaded=True), False: FlowStepper(threaded=False)}, Stopwatch()
         try:
             while True:
                 n = side.step
@@ -215,16 +219,13 @@ class FlowSolver(GraphNode):
                         diagnostics = flow_diagnostics_record(diag, k, E, n)
                     if policy.snapshot(n):
                         snapshot = vorticity_snapshot_record(flow, n, self.decimation)
-                with stepper.advancing(side, watch) if ahead else contextlib.nullcontext():
-                    self._serve(n, start, held, diagnostics, snapshot)   # the DNS steps meanwhile
-                if not ahead:
-                    with self.timed("dns"):
-                        side.advance()           # overlaps with the shards' sensing and integration
+                with steppers[ahead].advancing(side, watch):
+                    self._serve(n, start, held, diagnostics, snapshot)
                 if start.final:
                     break
         finally:
-            stepper.close()
-        for part, seconds in watch.seconds.items():    # the DNS thread's step, and the waits for it
+            steppers[True].close()
+        for part, seconds in watch.seconds.items():    # the DNS steps, and the waits for the thread's
             self.seconds[{"flow step": "dns", "flow wait": "dns_wait"}[part]] = seconds
         self.send(self.clock_publisher, clock_record(flow.time))     # the end, t_N
         self.spin_for(0.3)           # take (and count) what still waits in the readers: no shard asks now
