@@ -22,7 +22,6 @@ from __future__ import annotations
 import array
 import os
 import re
-import signal
 import subprocess
 import time
 
@@ -30,7 +29,6 @@ import numpy as np
 import pytest
 import yaml
 
-from processes import node_pid
 from turbswim_ros import topics
 from test_graph import (BASE, NUM_SWIMMERS, assert_same_learning, engine_reference, extract,
                         launch_command, write_config)
@@ -191,48 +189,47 @@ def _spin_until(executor, predicate, timeout: float, what: str) -> None:
 
 def inject_while_running(executor, process, clocks: list, publishers: dict, receivers: dict,
                          after_step: int, send, what: str, total_steps: int) -> None:
-    """Once the graph is past ``after_step`` and every receiver matched its publisher, hold the graph,
-    ``send(topics)`` the messages of those topics, and let the graph go on only once every reader
-    has them; then wait for it to finish.
+    """Once the graph is past ``after_step`` and every receiver matched its publisher, pause it,
+    ``send(topics)`` the messages of every topic, and let it go on only once every reader has
+    them; then wait for it to finish.
 
-    The graph is held by stopping one of its nodes (SIGSTOP, well under ``graph.timeout_s``):
-    the others then wait for it, spinning, so none can finish before the messages reach it,
-    however far this process lags behind a loaded machine (a burst sent near the end of a run
-    once reached shards that had already exited). A stopped node's readers take nothing
-    (what is sent to it arrives by a retransmission seconds later), so the messages for the
-    flow solver are sent while ``swimmer_0`` holds the graph, and the rest while the flow
-    solver holds it (it is stopped before the swimmer resumes: the graph is never free in
-    between). The held step is read from the /clock messages this process has drained.
+    The pause is ``graph.paused`` set on the flow solver, as ``ros2 param set`` sets it: the
+    lockstep holds while every node spins, so what is sent is handled by running nodes however far
+    this process lags behind a loaded machine (a burst sent near the end of a run once reached
+    shards that had already exited). The hold used before, a SIGSTOP of ``swimmer_0`` and then of
+    the flow solver, froze their DDS as well: in CI a swimmer resumed from it never heard its peers
+    again (Fast DDS's shared-memory transport: docs/protocol.md, "Pausing"). The held step is read from the
+    /clock messages this process has drained.
     """
+    from test_param_set import drain, set_parameter
+
     _spin_until(executor, lambda: len(clocks) > after_step or process.poll() is not None, 120,
                 f"the graph to pass step {after_step}")
     assert process.poll() is None, f"the graph ended before the {what}:\n" + process.stdout.read()
     _spin_until(executor, lambda: all(publishers[t].get_subscription_count() >= k
                                       for t, k in receivers.items()),
                 30, f"the graph's subscriptions to match the {what}")
-    swimmer, flow_solver = node_pid(process, "swimmer_0"), node_pid(process, topics.FLOW_SOLVER_NODE)
-    to_flow_solver = [topic for topic in publishers if topic == topics.SAMPLE_REQUESTS]
-    to_others = [topic for topic in publishers if topic not in to_flow_solver]
-    os.kill(swimmer, signal.SIGSTOP)
+    node = executor.get_nodes()[0]
+    paused = set_parameter(node, executor, topics.FLOW_SOLVER_NODE, "graph.paused", True)
+    assert paused.successful, f"the flow solver refused graph.paused: {paused.reason}"
     try:
-        seen, quiet_until = len(clocks), time.monotonic() + 0.5    # drain the clocks sent before the hold
-        while time.monotonic() < quiet_until:
-            executor.spin_once(timeout_sec=0.05)
-            if len(clocks) != seen:
-                seen, quiet_until = len(clocks), time.monotonic() + 0.5
+        seen = drain(executor, clocks)                # the clocks sent before the hold
         assert seen < total_steps - 1, (
             f"the graph was at step {seen} of {total_steps} when held: too late for the {what}")
-        send(to_flow_solver)
-        _acknowledged(publishers, to_flow_solver, what)
-        os.kill(flow_solver, signal.SIGSTOP)
+        send(list(publishers))
+        _acknowledged(publishers, list(publishers), what)
     finally:
-        os.kill(swimmer, signal.SIGCONT)
-    try:
-        send(to_others)
-        _acknowledged(publishers, to_others, what)
-    finally:
-        os.kill(flow_solver, signal.SIGCONT)
+        resumed = set_parameter(node, executor, topics.FLOW_SOLVER_NODE, "graph.paused", False)
+    assert resumed.successful, f"the flow solver refused graph.paused false: {resumed.reason}"
     _spin_until(executor, lambda: process.poll() is not None, 120, "the graph to finish")
+
+
+def assert_held(out: str, what: str) -> None:
+    """The flow solver's output says the pause of :func:`inject_while_running` held and was let go."""
+    held = re.search(r"\[flow_solver\] .*paused before iteration (\d+)", out)
+    assert held and f"resumed at iteration {held.group(1)}" in out, (
+        f"the graph was not held during the {what} (no 'paused before' / 'resumed at' line of the "
+        "flow solver):\n" + out[-3000:])
 
 
 def _acknowledged(publishers: dict, names: list, what: str) -> None:
@@ -357,6 +354,7 @@ def test_malformed_messages_are_counted_dropped_and_survived(ros_built, rclpy_co
         node.destroy_node()
     out, err = process.communicate(timeout=30)
     assert process.returncode == 0, f"the graph did not survive bad input (exit {process.returncode}):\n{out[-6000:]}"
+    assert_held(out, "injection")
     for topic, msg, reason in bad:
         kind = type(msg).__name__
         assert re.search(rf"dropped {kind}\(.*{re.escape(reason)}", out), (

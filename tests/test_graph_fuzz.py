@@ -30,7 +30,7 @@ import pytest
 from turbswim_ros import topics
 from test_graph import (GRAPH, BASE, assert_logs_hold_the_same_messages, assert_same_learning,
                         engine_reference, extract, launch_command, write_config)
-from test_graph_bad_input import inject_while_running
+from test_graph_bad_input import assert_held, inject_while_running
 
 SEED = 20240613
 FUZZ_STEPS = 300
@@ -252,6 +252,7 @@ def test_fuzzed_graph_survives_counts_every_rejection_and_equals_the_engine(
         node.destroy_node()
     out, _ = process.communicate(timeout=30)
     assert process.returncode == 0, f"a fuzzed graph must finish (exit {process.returncode}):\n{out[-6000:]}"
+    assert_held(out, "fuzzing")
     assert "Traceback" not in out, "no node may raise on a message from outside:\n" + out[-6000:]
 
     counted = closing_counts(out)

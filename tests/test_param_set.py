@@ -5,7 +5,8 @@ user who lowered ``learning.epsilon`` mid-run believed the run had changed.
 Law: every node refuses a change of a parameter that shapes the run (the log
 records the values it started with) and says how to change it; the learner
 applies ``graph.progress_interval`` (display only) after checking it against
-its declaration. The requests here are what ``ros2 param set`` sends: a
+its declaration, and the flow solver ``graph.paused`` (the lockstep holds: no
+/clock while it is true, the run goes on when it is false). The requests here are what ``ros2 param set`` sends: a
 ``rcl_interfaces/srv/SetParameters`` call to ``/<node>/set_parameters``.
 """
 
@@ -39,16 +40,50 @@ def set_parameter(node, executor, target: str, name: str, value):
     return future.result().results[0]
 
 
+def _read_until(process, text: str, deadline: float) -> list[str]:
+    """The launcher's lines up to the first that holds ``text`` (fails at ``deadline``)."""
+    lines = []
+    while not lines or text not in lines[-1]:
+        assert time.monotonic() < deadline and process.poll() is None, (
+            f"no line with {text!r}:\n" + "".join(lines[-30:]))
+        lines.append(process.stdout.readline())
+    return lines
+
+
+def executor_spin(executor, seconds: float) -> None:
+    """Run ``executor``'s callbacks for ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+
+
+def drain(executor, received: list, quiet: float = 0.5, timeout: float = 30.0) -> int:
+    """Spin until nothing has arrived in ``received`` for ``quiet`` s; its length then."""
+    seen, quiet_until, deadline = len(received), time.monotonic() + quiet, time.monotonic() + timeout
+    while time.monotonic() < quiet_until:
+        assert time.monotonic() < deadline, f"messages kept coming for {timeout:g} s"
+        executor.spin_once(timeout_sec=0.05)
+        if len(received) != seen:
+            seen, quiet_until = len(received), time.monotonic() + quiet
+    return seen
+
+
 def test_ros2_param_set_applies_a_live_parameter_and_refuses_the_others(ros_built, rclpy_context, spawn_built,
                                                                         tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+
+    from turbswim_ros import topics
+    from turbswim_ros.nodes.graph_io import lockstep_qos
 
     config = write_config(tmp_path, graph={"max_steps": 0, "progress_interval": 20})
     process = spawn_built(launch_command(config, tmp_path / "runs", "params", "--shards", "1"))
     node = rclpy.create_node("param_setter", context=rclpy_context)
     executor = SingleThreadedExecutor(context=rclpy_context)
     executor.add_node(node)
+    clocks = []
+    node.create_subscription(Clock, topics.CLOCK, clocks.append, lockstep_qos())
     try:
         wait_for_lockstep(process)
         refused = set_parameter(node, executor, "learner", "learning.epsilon", 0.5)
@@ -74,6 +109,25 @@ def test_ros2_param_set_applies_a_live_parameter_and_refuses_the_others(ros_buil
                 steps.append(int(line.split("step")[1].split()[0]))
         assert len(steps) == 3 and all(step % 7 == 0 for step in steps), (
             f"progress lines after the live change at steps {steps}: every 7 expected")
+
+        # graph.paused on the flow solver holds the lockstep (no progress line while it holds) and
+        # false lets it go on; on any other node it is fixed, as the rest.
+        refused = set_parameter(node, executor, "learner", "graph.paused", True)
+        assert not refused.successful and "fixed for the run" in refused.reason, refused.reason
+        deadline = time.monotonic() + 60
+        paused = set_parameter(node, executor, "flow_solver", "graph.paused", True)
+        assert paused.successful, paused.reason
+        held = _read_until(process, "paused before iteration", deadline)
+        held_at = int(held[-1].split("iteration")[1].split()[0])
+        served = drain(executor, clocks)              # /clock of the iterations served before the hold
+        executor_spin(executor, 1.5)
+        assert len(clocks) == served, (f"{len(clocks) - served} /clock message(s) while paused before "
+                                       f"iteration {held_at}: the lockstep did not hold")
+        resumed = set_parameter(node, executor, "flow_solver", "graph.paused", False)
+        assert resumed.successful, resumed.reason
+        _read_until(process, f"resumed at iteration {held_at}", deadline)
+        executor_spin(executor, 1.0)
+        assert len(clocks) > served, f"no /clock message after graph.paused false at iteration {held_at}"
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -87,6 +87,10 @@ GRAPH_PARAMETERS: tuple[Parameter, ...] = (
               "solver waits for before iteration 0, e.g. 1 for a monitor or `ros2 bag record` "
               "started beside the graph, so that it misses nothing (0: do not wait)", kind="int",
               low=0),
+    Parameter("paused", False, "hold the lockstep before the flow solver serves its next iteration; "
+              "set live (ros2 param set /flow_solver graph.paused true, then false): every node spins "
+              "meanwhile, its DDS untouched (a SIGSTOP freezes the node's transport too), so a pause "
+              "longer than graph.timeout_s ends the run as a lost peer would", kind="bool"),
     Parameter("pin_publishers", True, "accept the graph's messages only from its own nodes (flow_solver, "
               "learner, swimmer_<k>), one publisher per name pinned by GID at its first message; false: "
               "from any publisher on the domain (a stand-in node of another name; the checks on "

@@ -19,6 +19,10 @@ iteration), ``/clock = t_n``, diagnostics with E(k) every
 depends on them). The last iteration is the one with ``t_n + dt_n >= t_0 +
 run.duration·τ_Ω`` (the engine's rule) or ``n + 1 == graph.max_steps``.
 
+Pause: ``ros2 param set /flow_solver graph.paused true`` holds iteration ``n``
+once its requests are in (every node waits, spinning, for at most
+``graph.timeout_s``); ``false`` lets it go on. Nothing of the run changes.
+
 With ``run.flow_thread: true`` the DNS of iteration ``n`` does not wait for the
 shards: the fields at ``t_n`` (and what iteration ``n`` publishes of them:
 diagnostics, snapshot) are copied (:meth:`~turbswim_ros.core.iteration.FlowSide.hold`)
@@ -73,6 +77,7 @@ class FlowSolver(GraphNode):
         run, graph = self.sections["run"], self.sections["graph"]
         self.timeout_s, self.startup_timeout_s = graph["timeout_s"], graph["startup_timeout_s"]
         self.max_steps = graph["max_steps"]
+        self.paused = bool(graph["paused"])
         self.policy = LoggingPolicy.from_sections(run, graph)
         self.dns_ahead = bool(run["flow_thread"])      # the DNS steps while the shards' requests come
 
@@ -156,6 +161,20 @@ class FlowSolver(GraphNode):
                             lambda: f"{observers} observer(s) of {topics.CLOCK} besides the learner "
                                     f"(graph.clock_observers; {count() - 1} matched)")
 
+    # -- pause (ros2 param set) ----------------------------------------------
+    def live_parameters(self) -> dict[str, Any]:
+        """``graph.paused``: holds the lockstep, changes nothing of the run (its log, its numbers)."""
+        return {"graph.paused": lambda value: setattr(self, "paused", bool(value))}
+
+    def _hold(self, n: int) -> None:
+        """While ``graph.paused``: spin (callbacks, acknowledgements and live parameters go on)
+        before iteration ``n`` is served, bounded by ``graph.timeout_s`` as the others' waits are."""
+        if self.paused:
+            self.get_logger().info(f"paused before iteration {n} (graph.paused)")
+            self.spin_until(lambda: not self.paused,
+                            f"graph.paused false to serve iteration {n} (paused longer than the peers wait)")
+            self.get_logger().info(f"resumed at iteration {n}")
+
     # -- the lockstep --------------------------------------------------------
     def _missing_shards(self) -> list[int]:
         """The shards whose SampleRequest of the current step has not come yet."""
@@ -166,6 +185,7 @@ class FlowSolver(GraphNode):
         flow's fields at ``t_n``), ``/clock = t_n``, the diagnostics and snapshot of ``t_n`` if due."""
         self.spin_until(lambda: len(self.requests) == self.num_shards, lambda: (
             f"SampleRequest(step {n}) from every shard (missing {self._missing_shards()})"))
+        self._hold(n)
         for shard in range(self.num_shards):
             with self.timed("sample"):
                 samples = held.sample(self.requests[shard])
