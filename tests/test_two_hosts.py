@@ -7,7 +7,12 @@ routed elsewhere) stand for two hosts. The flow solver and the learner run in
 EXE --ros-args ...``, each node its own process). Fast DDS is limited to its
 UDPv4 transport (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): its shared-memory
 transport would otherwise carry the data through ``/dev/shm``, which the
-namespaces share, and the veth would only see discovery.
+namespaces share, and the veth would only see discovery. Under
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``static_peers``) rmw_fastrtps
+ignores that variable and adds a shared-memory transport of its own; there the
+namespaces' different addresses keep the data off ``/dev/shm`` (Fast DDS
+accepts a peer's shared-memory locator only from its own host id, a hash of the
+interfaces' IPv4 addresses). Every mode asserts the bytes that crossed the veth.
 
 Discovery between the two hosts, each checked on its own:
 
