@@ -197,9 +197,9 @@ def inject_while_running(executor, process, clocks: list, publishers: dict, rece
     lockstep holds while every node spins, so what is sent is handled by running nodes however far
     this process lags behind a loaded machine (a burst sent near the end of a run once reached
     shards that had already exited). The hold used before, a SIGSTOP of ``swimmer_0`` and then of
-    the flow solver, froze their DDS as well: in CI a swimmer resumed from it never heard its peers
-    again (Fast DDS's shared-memory transport: docs/protocol.md, "Pausing"). The held step is read from the
-    /clock messages this process has drained.
+    the flow solver, froze their DDS as well: in CI a swimmer resumed from it never heard its
+    peers again (Fast DDS's shared-memory transport: docs/protocol.md, "Pausing"). The held step
+    is read from the /clock messages this process has drained.
     """
     from test_param_set import drain, set_parameter
 

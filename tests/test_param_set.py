@@ -6,8 +6,9 @@ Law: every node refuses a change of a parameter that shapes the run (the log
 records the values it started with) and says how to change it; the learner
 applies ``graph.progress_interval`` (display only) after checking it against
 its declaration, and the flow solver ``graph.paused`` (the lockstep holds: no
-/clock while it is true, the run goes on when it is false). The requests here are what ``ros2 param set`` sends: a
-``rcl_interfaces/srv/SetParameters`` call to ``/<node>/set_parameters``.
+/clock while it is true, the run goes on when it is false). The requests here
+are what ``ros2 param set`` sends: a ``rcl_interfaces/srv/SetParameters`` call
+to ``/<node>/set_parameters``.
 """
 
 from __future__ import annotations
@@ -110,8 +111,8 @@ def test_ros2_param_set_applies_a_live_parameter_and_refuses_the_others(ros_buil
         assert len(steps) == 3 and all(step % 7 == 0 for step in steps), (
             f"progress lines after the live change at steps {steps}: every 7 expected")
 
-        # graph.paused on the flow solver holds the lockstep (no progress line while it holds) and
-        # false lets it go on; on any other node it is fixed, as the rest.
+        # graph.paused on the flow solver holds the lockstep (no /clock while it holds) and false
+        # lets it go on; on any other node it is fixed, as the rest.
         refused = set_parameter(node, executor, "learner", "graph.paused", True)
         assert not refused.successful and "fixed for the run" in refused.reason, refused.reason
         deadline = time.monotonic() + 60
