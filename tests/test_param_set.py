@@ -98,10 +98,8 @@ def test_ros2_param_set_applies_a_live_parameter_and_refuses_the_others(ros_buil
             and "allowed" in refused.reason, refused.reason
         applied = set_parameter(node, executor, "learner", "graph.progress_interval", 7)
         assert applied.successful, applied.reason
-        lines = []
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not any("(live)" in line for line in lines):
-            lines.append(process.stdout.readline())
+        lines = _read_until(process, "(live)", deadline)
         assert any("parameter graph.progress_interval set to 7 (live)" in line for line in lines), "".join(lines)
         steps = []
         while time.monotonic() < deadline and len(steps) < 3:

@@ -36,7 +36,7 @@ own; on two cores shared with a learner and a shard it does not (docs/performanc
 from __future__ import annotations
 
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -162,7 +162,7 @@ class FlowSolver(GraphNode):
                                     f"(graph.clock_observers; {count() - 1} matched)")
 
     # -- pause (ros2 param set) ----------------------------------------------
-    def live_parameters(self) -> dict[str, Any]:
+    def live_parameters(self) -> dict[str, Callable[[Any], None]]:
         """``graph.paused``: holds the lockstep, changes nothing of the run (its log, its numbers)."""
         return {"graph.paused": lambda value: setattr(self, "paused", bool(value))}
 
