@@ -14,7 +14,7 @@ per-block mean. Ends with ``ratio: <flow step / whole iteration>`` (target
 this rate).
 
     python bench/paper_point.py [--steps 200] [--repeats 3] [--warmup 20] [--speed 1.0] [--reorientation 0.5]
-        [--no-spinup] [--share K] [--flow-thread on|off] [--q zero|learnt|PATH]
+        [--no-spinup] [--share K] [--flow-thread on|off] [--threads N] [--q zero|learnt|PATH]
 
 ``--q learnt`` starts the masters on a learnt Q (``bench/learnt_q.py``): a
 trained point's policy, under which most slaves are their master's twins and
@@ -23,6 +23,8 @@ cost nothing (``turbswim_ros/core/twins.py``); the default is Q = 0, a run's sta
 ``--flow-thread on`` takes each DNS step in a thread of its own beside the
 swimmers' work (``run.flow_thread``, bitwise the same run): the flow step is
 then timed in that thread, and ``flow wait`` is what the loop waited for it.
+``--threads N`` runs the swimmers' sampling, sense and advance on N of numba's
+threads (``run.swimmer_threads``, bitwise the same run).
 
 ``--share K`` then runs the first K points of the grid's seed (B̃ by B̃, Ṽ_s by
 Ṽ_s) on one DNS, as ``sweep.points_per_process: K`` runs them, each logged as a
@@ -121,6 +123,8 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--share", type=int, default=1, metavar="K",
                         help="also run K points of the grid's seed on one DNS (sweep.points_per_process) and "
                              "end with the cost of a point alone over its cost there")
+    parser.add_argument("--threads", type=int, help="override the preset's run.swimmer_threads (numba "
+                        "threads of the swimmers' sampling, sense and advance; the same numbers)")
     add_q_argument(parser)
     args = parser.parse_args(argv)
 
@@ -134,6 +138,8 @@ def main(argv: list[str] | None = None) -> float:
         config.setdefault("graph", {})["log_level"] = args.log_level
     if args.flow_thread:
         config["run"]["flow_thread"] = args.flow_thread == "on"
+    if args.threads:
+        config["run"]["swimmer_threads"] = args.threads
     engine = Engine(config, messages=lambda text: print(text, flush=True))
     follow_q(engine, args.q)
     policy = sweep_policy(engine, sweep)

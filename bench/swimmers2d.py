@@ -12,7 +12,7 @@ engine, but is not timed (it is not swimmer work). Ends with
 10,000 smart and 10,000 naive swimmers).
 
     python bench/swimmers2d.py [--dim 2] [--n 256] [--swimmers 10000] [--repeats 7] [--steps 30]
-        [--q zero|learnt|PATH]
+        [--q zero|learnt|PATH] [--threads 1]
 
 A slave whose inputs are its master's bit for bit is its twin and is neither
 sampled nor integrated (``turbswim_ros/core/twins.py``): how many there are
@@ -49,7 +49,7 @@ def iteration(engine: Engine, clock: dict[str, float]) -> None:
     dt, time_now = flow.cfl_dt(), flow.time
     q_before = engine.learner.q.copy()
     t0 = time.perf_counter()
-    samples = flow.sample(shard.sample_positions())
+    samples = engine.flow_side.sample(shard.sample_positions())
     t1 = time.perf_counter()
     result = shard.sense(samples, step, time_now, dt, q_before)
     t2 = time.perf_counter()
@@ -72,12 +72,14 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--steps", type=int, default=None, help="iterations per block (30 in 2D, 3 in 3D)")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=1,
+                        help="numba threads of the swimmers' kernels (run.swimmer_threads; the same numbers)")
     add_q_argument(parser)
     args = parser.parse_args(argv)
     n = args.n or (256 if args.dim == 2 else 128)
     steps = args.steps or (30 if args.dim == 2 else 3)
 
-    engine = Engine({"num_shards": 1, "run": {"seed": args.seed},
+    engine = Engine({"num_shards": 1, "run": {"seed": args.seed, "swimmer_threads": args.threads},
                      "flow": {"dimension": args.dim, "n": n},
                      "swimmers": {"num_swimmers": args.swimmers}})
     q = start_q(args.q, engine.learner.q.shape)
@@ -99,7 +101,8 @@ def main(argv: list[str] | None = None) -> float:
 
     print(f"{args.dim}D, {n}^{args.dim}: {args.swimmers} smart (+ {args.swimmers} slaves) and "
           f"{args.swimmers} naive swimmers, "
-          f"median of {args.repeats} blocks x {steps} iterations, {np.__name__} {np.__version__}")
+          f"median of {args.repeats} blocks x {steps} iterations, {args.threads} swimmer thread(s), "
+          f"{np.__name__} {np.__version__}")
     for part in PARTS[:3]:
         print(f"  {part:<9} {ms[part]:8.3f} ms")
     print(f"  swimmers  {swimmer_ms:8.3f} ms per iteration (sampling + sense + advance)")

@@ -9,6 +9,9 @@ import pytest
 
 from turbswim_ros.core.engine import Engine, build_flow, cached_flow_path, split_seeds
 from turbswim_ros.core.params import ParameterError
+from turbswim_ros.core.row_threads import available_threads
+
+needs_two_threads = pytest.mark.skipif(available_threads() < 2, reason="numba has one thread here")
 
 
 def config(seed: int = 7, *, shards: int = 1, **learning) -> dict:
@@ -162,16 +165,26 @@ def test_the_engine_times_each_part_of_an_iteration(flow_thread):
     assert flow_step <= wall, "the DNS steps ran within the iterations"
 
 
-def test_the_dns_step_in_its_own_thread_changes_nothing():
-    """run.flow_thread: the DNS step beside the swimmers' work gives the serial run bitwise (2 shards:
-    Q history, arrivals, every swimmer, the flow)."""
+@pytest.mark.parametrize("setting, dimension", [
+    (("flow_thread", True), 2),
+    pytest.param(("swimmer_threads", 2), 2, marks=needs_two_threads),
+    pytest.param(("swimmer_threads", 2), 3, marks=[needs_two_threads, pytest.mark.slow]),
+], ids=["dns_thread", "swimmer_threads_2d", "swimmer_threads_3d"])
+def test_threads_change_nothing(setting, dimension):
+    """run.flow_thread (the DNS step beside the swimmers' work) and run.swimmer_threads (the
+    swimmers' kernels on numba's threads) give the serial run bitwise (2 shards: Q history,
+    arrivals of both populations, every swimmer, the flow)."""
     runs = []
     for threaded in (True, False):
         cfg = config(shards=2, epsilon=0.3)
-        cfg["run"]["flow_thread"] = threaded
+        if dimension == 3:
+            cfg["flow"] = {"dimension": 3, "n": 16, "nu": 0.01}
+        if threaded:
+            cfg["run"][setting[0]] = setting[1]
         runs.append(run(cfg, steps=120))
     threaded, serial = runs
     assert len(history(serial)["step"]) > 20 and len(serial.arrivals) > 0
+    assert len(set(serial.arrivals.population.tolist())) == 2, "both populations must arrive"
     for key, column in history(serial).items():
         assert np.array_equal(history(threaded)[key], column), key
     for name in ("swimmer_id", "population", "release_time", "arrival_time"):
@@ -179,7 +192,22 @@ def test_the_dns_step_in_its_own_thread_changes_nothing():
     for a, b in zip(threaded.shards, serial.shards):
         for p, r in zip(a.populations, b.populations):
             assert np.array_equal(p.position, r.position) and np.array_equal(p.direction, r.direction)
+        assert np.array_equal(a.state, b.state) and np.array_equal(a.action, b.action)
     assert np.array_equal(threaded.flow.state_hat, serial.flow.state_hat) and threaded.flow.time == serial.flow.time
+
+
+def test_swimmer_threads_beyond_numbas_pool_are_refused_at_start_up():
+    """run.swimmer_threads above NUMBA_NUM_THREADS: a ParameterError naming it and the allowed range,
+    before any flow is built; 0 is refused where the run file is read."""
+    top = available_threads()
+    cfg = config()
+    cfg["run"]["swimmer_threads"] = top + 1
+    with pytest.raises(ParameterError, match=rf"'run.swimmer_threads' = {top + 1} is invalid: allowed an "
+                                             rf"integer in \[1, {top}\]"):
+        Engine(cfg)
+    cfg["run"]["swimmer_threads"] = 0
+    with pytest.raises(ParameterError, match="swimmer_threads"):
+        Engine(cfg)
 
 
 def test_an_engine_dropped_with_its_dns_thread_leaves_no_thread_behind():

@@ -30,6 +30,7 @@ import pytest
 import yaml
 
 from turbswim_ros import topics
+from turbswim_ros.core.row_threads import available_threads
 from test_graph import (BASE, NUM_SWIMMERS, assert_same_learning, engine_reference, extract,
                         launch_command, write_config)
 
@@ -48,6 +49,9 @@ BAD_PARAMETERS = [
     ("swimmer", {"swimmers": {"controller": "telepathy"}}, [], "swimmers.controller",
      "'adversarial_q', 'naive', 'surfing', 'compensating', 'external'"),
     ("swimmer", {}, ["-p", "shard_id:=5"], "shard_id", "[0, 1]"),
+    # beyond numba's pool in the node's process (the declared bound is looser)
+    ("swimmer", {"run": {"swimmer_threads": 99}}, [], "run.swimmer_threads", f"[1, {available_threads()}]"),
+    ("flow_solver", {"run": {"swimmer_threads": 99}}, [], "run.swimmer_threads", f"[1, {available_threads()}]"),
 ]
 
 
@@ -169,7 +173,8 @@ def test_invalid_parameters_stop_each_node_at_start_up(ros_built, spawn_built, t
 
 
 @pytest.mark.parametrize("override, name", [("flow.n=31", "flow.n"), ("learning.epsilon=-0.1", "learning.epsilon"),
-                                            ("swimmers.controller=psychic", "swimmers.controller")])
+                                            ("swimmers.controller=psychic", "swimmers.controller"),
+                                            ("run.swimmer_threads=99", "run.swimmer_threads")])
 def test_launch_graph_refuses_invalid_parameters_before_starting(run_built, ros_built, tmp_path, override, name):
     config = write_config(tmp_path)
     result = run_built(launch_command(config, tmp_path / "runs", "refused", "--set", override), timeout=60)

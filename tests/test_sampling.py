@@ -88,7 +88,7 @@ def test_batching_is_bitwise_invariant(dim, n, count):
     perm = rng.permutation(count)
     assert np.array_equal(interpolate(fields, positions[perm], L), full[perm]), \
         "samples depend on the order of the swimmers"
-    assert np.array_equal(interpolate(fields, positions, L, parallel=True), full), \
+    assert np.array_equal(interpolate(fields, positions, L, threads=2), full), \
         "threaded sampling must give bitwise the serial numbers"
 
 

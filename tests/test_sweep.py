@@ -361,6 +361,17 @@ def test_a_second_runner_on_the_same_sweep_is_refused(tmp_path):
     assert not sweep.points_folder.exists(), "a refused runner must not touch the points"
 
 
+def test_swimmer_threads_beyond_a_points_pool_are_refused_before_any_point_starts(tmp_path):
+    """A point's numba pool is its task's share of the cores: run.swimmer_threads above it is a
+    ParameterError naming the parameter and the range, before any point runs."""
+    data = tiny_data(tmp_path)
+    data["base"].setdefault("run", {})["swimmer_threads"] = 200
+    sweep = load_sweep(data)
+    with pytest.raises(ParameterError, match=r"'run.swimmer_threads' = 200 is invalid: allowed an integer in \[1, "):
+        SweepRunner(sweep).run()
+    assert not any(is_complete(sweep.point_folder(p)) for p in sweep.points)
+
+
 def test_points_stop_when_the_runner_is_killed(tmp_path):
     """SIGKILL of `sweep run` forwards nothing; its Dask workers and point processes must still stop.
 

@@ -135,10 +135,12 @@ def plan_graph(sections: dict[str, dict[str, Any]], node_values: dict[str, Any],
 def preflight(plan: GraphPlan, node_values: dict[str, Any], output: str | None = None) -> None:
     """What can be checked before any node starts (ParameterError naming the parameter):
     the output folder is writable with room (:mod:`turbswim_ros.core.preflight`), the
-    machine has the memory the swimmers and the grid need, and ``resume`` is a readable
+    machine has the memory the swimmers and the grid need, ``run.swimmer_threads`` fits
+    numba's pool (the nodes inherit this environment), and ``resume`` is a readable
     checkpoint or log of this state space (the learner's own check, made here first)."""
     from ..core.engine import split_seeds
     from ..core.preflight import check_memory, check_output_folder
+    from ..core.row_threads import check_threads
     from ..core.run_file import RESUME, RESUME_TIME
     from ..core.states import state_space
     from ..io.checkpoint import learner_for_run
@@ -147,6 +149,7 @@ def preflight(plan: GraphPlan, node_values: dict[str, Any], output: str | None =
     check_output_folder(output or sections["run"]["output"])
     flow = sections["flow"]
     check_memory(flow["dimension"], flow["n"], sections["swimmers"]["num_swimmers"], graph=True)
+    check_threads(sections["run"]["swimmer_threads"])
     resume = RESUME.validate(node_values.get(RESUME.name, RESUME.default))
     if resume:
         space = state_space(flow["dimension"], **sections["states"])

@@ -38,6 +38,7 @@ from .params import ParameterError, resolve
 from .qlearning import StateChanges
 from .run_file import RUN_PARAMETERS, node_parameters, resolve_sections, validate_config
 from .shard import Arrivals, Observation, SwimmerShard, needs_velocity_gradient
+from .row_threads import check_threads
 from .states import state_space as make_state_space
 from .statistics import ArrivalLog
 from .stopwatch import Stopwatch
@@ -179,6 +180,7 @@ class Engine:
         self.num_shards = node_parameters(self.config)["num_shards"]
         self.sections = resolve_sections(self.config)   # every section resolved (graph too: logging)
         self.run_params = resolve(RUN_PARAMETERS, sections["run"], section="run")
+        check_threads(self.run_params.swimmer_threads)   # this process's bound, before any work
         seeds = split_seeds(self.run_params.seed)
         if self.flow is None:
             self.flow = build_flow(sections["flow"], self.run_params.as_dict(), seeds["flow"],
@@ -202,12 +204,14 @@ class Engine:
                          length=self.flow.length, seed=seeds["swimmers"], u_rms=self.u_rms,
                          omega_rms=self.omega_rms, epsilon=learning.epsilon,
                          tie_break=learning.tie_break, shard_id=k,
-                         num_shards=self.num_shards, time=self.flow.time)
+                         num_shards=self.num_shards, time=self.flow.time,
+                         threads=self.run_params.swimmer_threads)
             for k in range(self.num_shards)]
         self.arrivals = ArrivalLog()
         self.start_time = self.flow.time
         self.flow_side = FlowSide(self.flow, RunClock(self.end_time),
-                                  gradient=needs_velocity_gradient(self.sections["swimmers"]))
+                                  gradient=needs_velocity_gradient(self.sections["swimmers"]),
+                                  threads=self.run_params.swimmer_threads)
         self.stopwatch = Stopwatch()              # seconds per part of step() (bench/paper_point.py)
         self.flow_stepper = FlowStepper(self.run_params.flow_thread)
         self.learner_side = LearnerSide(self.learner, len(self.shards), close_on_final=False,

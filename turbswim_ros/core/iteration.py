@@ -96,9 +96,12 @@ class IterationStart:
 class FlowSide:
     """The flow owner's part of an iteration: announce ``(t_n, dt_n, final)``, sample, advance."""
 
-    def __init__(self, flow: Any, clock: RunClock, step: int = 0, *, gradient: bool = False) -> None:
-        """``gradient``: samples also carry ∂u_i/∂x_j (for controllers that need it, e.g. surfing)."""
+    def __init__(self, flow: Any, clock: RunClock, step: int = 0, *, gradient: bool = False,
+                 threads: int = 1) -> None:
+        """``gradient``: samples also carry ∂u_i/∂x_j (for controllers that need it, e.g. surfing);
+        ``threads``: numba threads of the sampling (``run.swimmer_threads``, the same samples)."""
         self.flow, self.clock, self.step, self.gradient = flow, clock, step, gradient
+        self.threads = threads
         self.dt = flow.cfl_dt()
         self.current: IterationStart | None = None
 
@@ -124,7 +127,7 @@ class FlowSide:
         take = np.array if copy else np.asarray
         fields = take(self.flow.sampling_fields())
         gradient = take(self.flow.velocity_gradient_fields()) if self.gradient else None
-        return HeldFields(fields, gradient, float(self.flow.length))
+        return HeldFields(fields, gradient, float(self.flow.length), self.threads)
 
     def advance(self) -> None:
         """Step the DNS by ``dt_n``; unless that was the last iteration, compute ``dt_{n+1}``."""
@@ -165,16 +168,17 @@ class HeldFields:
     fields: np.ndarray
     gradient: np.ndarray | None
     length: float
+    threads: int = 1              # numba threads of the sampling (the same samples for any number)
 
     def sample(self, positions: np.ndarray) -> np.ndarray:
         """The fields at ``positions`` (``(count, dim)``): bi/trilinear (:func:`.sampling.interpolate`),
         the gradient's dim² columns (row-major ``∂u_i/∂x_j``) after u and ω."""
         from .sampling import interpolate
 
-        samples = interpolate(self.fields, positions, self.length)
+        samples = interpolate(self.fields, positions, self.length, threads=self.threads)
         if self.gradient is None:
             return samples
-        gradient = interpolate(self.gradient, positions, self.length)
+        gradient = interpolate(self.gradient, positions, self.length, threads=self.threads)
         return np.concatenate([samples, gradient.reshape(len(samples), -1)], axis=1)
 
 

@@ -54,6 +54,10 @@ RUN_PARAMETERS: tuple[Parameter, ...] = (
               "the swimmers sense, learn and advance, in the graph's flow_solver while it waits for and "
               "serves the shards' requests (bitwise the same run; faster only where a core is free: "
               "slower where every core is busy)", kind="bool"),
+    Parameter("swimmer_threads", 1, "numba threads for the swimmers' row kernels (sampling, sense, advance), "
+              "at most NUMBA_NUM_THREADS: bitwise the same run for any number; faster only where cores are "
+              "free, so 1 where other processes (the graph's nodes, a sweep's points) use them",
+              kind="int", low=1, high=256),
     Parameter("output", "runs", "folder under which the run folder is created", kind="str"),
     Parameter("name", "run", "name of the run folder", kind="str"),
 )

@@ -10,9 +10,9 @@ too) is accepted.
 
 The kernels are numba-compiled (``cache=True``, so worker processes do not
 recompile at each start) and run serially over the swimmers unless
-``parallel=True`` is asked for (numba threads; same arithmetic). There is no
-``fastmath``: every swimmer's result is computed by the same sequence of
-floating-point operations whatever the batch, so
+``threads > 1`` is asked for (numba's threads, :mod:`.row_threads`; same
+arithmetic). There is no ``fastmath``: every swimmer's result is computed by
+the same sequence of floating-point operations whatever the batch, so
 ``interpolate(f, X)[a:b] == interpolate(f, X[a:b])`` bitwise and results do not
 depend on how swimmers are split into shards.
 
@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+
+from .row_threads import RowKernel
 
 __all__ = ["interpolate"]
 
@@ -99,28 +101,14 @@ def _slab_order(positions: np.ndarray, scale: float, n: int) -> np.ndarray:
     return order
 
 
-# The loops over swimmers, serial and threaded: the same weights and the same
-# sum per field, so both give bitwise the same numbers. The sum over the
-# fields is written out in each loop (a helper holding that loop, inlined into
-# the loop over swimmers, ran about twice slower). Each returns the index of
-# the first non-finite position (which has no cell) before reading any field
-# with it, or -1.
+# The loops over swimmers, one function each, run serially or on numba's threads
+# (:class:`.row_threads.RowKernel`): the same weights and the same sum per field, so
+# both give bitwise the same numbers. The sum over the fields is written out in the
+# loop (a helper holding that loop, inlined into the loop over swimmers, ran about
+# twice slower). The 2D loop returns the index of the first non-finite position
+# (which has no cell; its row is not read), or -1.
 @numba.njit(cache=True, nogil=True)
-def _bilinear_serial(fields, positions, scale, out):
-    nf, n = fields.shape[0], fields.shape[1]
-    for p in range(positions.shape[0]):
-        x, y = positions[p, 0], positions[p, 1]
-        if not (np.isfinite(x) and np.isfinite(y)):
-            return p
-        i0, i1, j0, j1, w00, w01, w10, w11 = _bilinear_weights(x, y, scale, n)
-        for f in range(nf):
-            out[p, f] = (w00 * fields[f, i0, j0] + w01 * fields[f, i0, j1]
-                         + w10 * fields[f, i1, j0] + w11 * fields[f, i1, j1])
-    return -1
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _bilinear_parallel(fields, positions, scale, out):
+def _bilinear(fields, positions, scale, out):
     nf, n = fields.shape[0], fields.shape[1]
     bad = positions.shape[0]
     for p in numba.prange(positions.shape[0]):
@@ -157,21 +145,17 @@ def _finite_rows(positions):
 
 
 @numba.njit(cache=True, nogil=True)
-def _trilinear_serial(fields, positions, order, scale, out):
-    n = fields.shape[1]
-    for q in range(order.shape[0]):
-        _trilinear_point(fields, positions, order[q], scale, n, out)
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _trilinear_parallel(fields, positions, order, scale, out):
+def _trilinear(fields, positions, order, scale, out):
     n = fields.shape[1]
     for q in numba.prange(order.shape[0]):
         _trilinear_point(fields, positions, order[q], scale, n, out)
 
 
+BILINEAR, TRILINEAR = RowKernel(_bilinear), RowKernel(_trilinear)
+
+
 def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
-                parallel: bool = False) -> np.ndarray:
+                threads: int = 1) -> np.ndarray:
     """Sample a stack of periodic fields at arbitrary positions, bi/trilinearly.
 
     ``fields``: float64 ``(nf, n, n)`` (2D) or ``(nf, n, n, n)`` (3D), axis
@@ -181,11 +165,12 @@ def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
     The result is exact at grid points and for fields linear within a cell,
     and bitwise independent of how positions are batched.
 
-    ``parallel=True`` spreads the swimmers over numba's threads (same numbers
-    bitwise): about 2× faster on two idle cores, but several times slower
-    when the other core is busy (measured 8–16 ms against 1.1 ms serial, 2D,
-    30,000 swimmers). The default is serial, because shards running as
-    separate processes, and the flow's FFT threads, already share the cores.
+    ``threads > 1`` spreads the swimmers over that many of numba's threads
+    (same numbers bitwise, :mod:`.row_threads`): faster on idle cores, but
+    several times slower when another core is busy (measured 8–16 ms against
+    1.1 ms serial, 2D, 30,000 swimmers). The default is serial, because
+    shards running as separate processes already share the cores
+    (``run.swimmer_threads``).
     """
     fields = np.ascontiguousarray(fields, dtype=np.float64)
     positions = np.ascontiguousarray(positions, dtype=np.float64)
@@ -200,7 +185,7 @@ def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
     out = np.empty((positions.shape[0], fields.shape[0]), dtype=np.float64)
     scale = fields.shape[1] / float(length)
     if dim == 2:
-        bad = (_bilinear_parallel if parallel else _bilinear_serial)(fields, positions, scale, out)
+        bad = BILINEAR(threads, fields, positions, scale, out)
     else:
         bad = _finite_rows(positions)
         if bad < 0:
@@ -208,7 +193,7 @@ def interpolate(fields: np.ndarray, positions: np.ndarray, length: float, *,
                 order = _slab_order(positions, scale, fields.shape[1])
             else:
                 order = np.arange(positions.shape[0], dtype=np.int64)
-            (_trilinear_parallel if parallel else _trilinear_serial)(fields, positions, order, scale, out)
+            TRILINEAR(threads, fields, positions, order, scale, out)
     if bad >= 0:
         raise ValueError(f"positions must be finite (a NaN or inf position has no grid cell): "
                          f"row {bad} is {positions[bad].tolist()}")

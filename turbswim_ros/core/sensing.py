@@ -20,11 +20,12 @@ from . import swimmers
 from .geometry import dimension_tag, separation_one
 from .qlearning import choose_action
 from .random_streams import draw_state, uniform_at
+from .row_threads import RowKernel
 from .states import control_row, state_row
 
 __all__ = ["ARRIVED", "CHANGED", "CHOOSE", "TERMINAL", "FIXED_ACTION", "EPSILON_GREEDY", "EPSILON_GREEDY_RANDOM_TIE",
            "Policy", "Population", "PopulationArrays", "SenseConstants", "SenseOutput", "copy_row", "copy_rows",
-           "sense_kernel"]
+           "SENSE", "sense_kernel"]
 
 # Per-master flags of one sense pass (:func:`sense_kernel`).
 ARRIVED, CHANGED, TERMINAL, CHOOSE = 1, 2, 4, 8
@@ -181,21 +182,28 @@ def sense_kernel(master, slave, naive, samples, slave_rows, twin, state, action,
     not the samples of the position it left). A slave apart from its master
     swims naively along its own T̂, with its own samples. Per naive swimmer:
     T̂ (its ô) and the arrival test. Each swimmer's numbers depend on its own
-    row only.
+    row only (so its rows may run on numba's threads: :data:`SENSE`).
     """
     dim = len(dims)  # compile-time constants (geometry.dimension_tag)
     n_omega = 1 if dim == 2 else 3
     omega0, omega1, tolerance, length, target_radius, terminal_update = constants
     # Arrays out of the bundles once, here: taken from a tuple inside the loop, each
-    # costs a reference-count update per row (measured 1.6x slower).
-    (master_position, master_direction, master_target, _, _, _, master_frozen, master_control,
-     master_velocity, master_vorticity) = master
-    slave_position, _, slave_target, _, _, _, _, slave_control, slave_velocity, slave_vorticity = slave
-    naive_position, _, naive_target, _, _, _, naive_frozen, naive_control, _, _ = naive
-    (target_direction, next_state, reward, flags, naive_arrived, observed_position, observed_direction,
-     observed_velocity, observed_vorticity, observed_distance, previous_action) = out
-    q, prefix, step_key, epsilon, mode = policy
-    for i in range(master_position.shape[0]):
+    # costs a reference-count update per row (measured 1.6x slower). By attribute, not by
+    # unpacking: numba 0.68's parallel compilation (row_threads) drops the stores to arrays
+    # unpacked from a tuple argument.
+    master_position, master_direction, master_target = master.position, master.direction, master.target
+    master_frozen, master_control = master.frozen, master.control
+    master_velocity, master_vorticity = master.velocity, master.vorticity
+    slave_position, slave_target, slave_control = slave.position, slave.target, slave.control
+    slave_velocity, slave_vorticity = slave.velocity, slave.vorticity
+    naive_position, naive_target, naive_frozen, naive_control = naive.position, naive.target, naive.frozen, \
+        naive.control
+    target_direction, next_state, reward, flags = out.target_direction, out.next_state, out.reward, out.flags
+    naive_arrived, previous_action, observed_distance = out.naive_arrived, out.previous_action, out.distance
+    observed_position, observed_direction = out.observed_position, out.observed_direction
+    observed_velocity, observed_vorticity = out.observed_velocity, out.observed_vorticity
+    q, prefix, step_key, epsilon, mode = policy.q, policy.prefix, policy.step_key, policy.epsilon, policy.mode
+    for i in numba.prange(master_position.shape[0]):
         for k in range(dim):
             observed_position[i, k] = master_position[i, k]
             observed_direction[i, k] = master_direction[i, k]
@@ -239,6 +247,9 @@ def sense_kernel(master, slave, naive, samples, slave_rows, twin, state, action,
         n0, n1, n2, naive_distance = separation_one(naive_position, naive_target, i, length, dims)
         _store_direction(n0, n1, n2, naive_distance, naive_control, i, dims)
         naive_arrived[i] = naive_distance < target_radius and not naive_frozen[i]
+
+
+SENSE = RowKernel(sense_kernel)  # sense_kernel serially or on numba's threads (:mod:`.row_threads`)
 
 
 class Population:

@@ -39,9 +39,10 @@ from .params import Parameter, ParameterError, ParameterSet
 from .qlearning import StateChanges
 from .states import StateSpace
 from .sensing import (ARRIVED, CHANGED, CHOOSE, EPSILON_GREEDY, EPSILON_GREEDY_RANDOM_TIE, FIXED_ACTION,
-                      TERMINAL, Policy, Population, SenseConstants, SenseOutput, sense_kernel)
+                      SENSE, TERMINAL, Policy, Population, SenseConstants, SenseOutput)
 from .statistics import MASTER, NAIVE
 from .compensation import compensating_directions
+from .row_threads import check_threads
 from .surfing import surfing_directions
 
 CONTROLLERS = ("adversarial_q", "naive", "surfing", "compensating", "external")
@@ -184,13 +185,14 @@ class SwimmerShard:
     counter-based streams; the flow statistics ``u_rms``, ``omega_rms`` turn
     the dimensionless controls into V_s, B and ω₀; ``epsilon`` and
     ``tie_break`` are the learning section's ε-greedy settings (resolved,
-    :mod:`.qlearning`).
+    :mod:`.qlearning`); ``threads``: numba threads of its sense and advance kernels
+    (``run.swimmer_threads``, :mod:`.row_threads`: the same numbers for any number).
     """
 
     def __init__(self, params: Mapping[str, Any] | ParameterSet | None, state_space: StateSpace, *,
                  dim: int, length: float, seed: int, u_rms: float, omega_rms: float, epsilon: float,
                  shard_id: int = 0, num_shards: int = 1, time: float = 0.0,
-                 tie_break: str = "random") -> None:
+                 tie_break: str = "random", threads: int = 1) -> None:
         self.params = _with_defaults(params)
         if not 0 <= shard_id < num_shards:
             raise ParameterError(f"parameter 'shard_id' = {shard_id!r} is invalid: allowed an integer "
@@ -200,6 +202,7 @@ class SwimmerShard:
         self.shard_id, self.num_shards = shard_id, num_shards
         self.epsilon = float(epsilon)
         self.tie_break = tie_break
+        self.threads = check_threads(threads)
         self.u_rms, self.omega_rms = float(u_rms), float(omega_rms)
         self.swim_speed, self.reorientation_time = swimmers.physical_controls(
             self.params.swim_speed_ratio, self.params.reorientation_ratio, u_rms, omega_rms)
@@ -310,8 +313,8 @@ class SwimmerShard:
         naive.velocity, naive.vorticity = samples[first_naive:, :dim], samples[first_naive:, dim:end]
 
         out = SenseOutput.empty(count, dim, n_omega)
-        sense_kernel(master.arrays, slave.arrays, naive.arrays, samples, layout, self.twin, self.state,
-                     self.action, master.ids, self._policy(q, step), self._constants, out, self._dims)
+        SENSE(self.threads, master.arrays, slave.arrays, naive.arrays, samples, layout, self.twin, self.state,
+              self.action, master.ids, self._policy(q, step), self._constants, out, self._dims)
         target_direction, next_state, reward, flags, naive_arrived = out[:5]
 
         arrived_master = np.flatnonzero(flags & ARRIVED)
@@ -422,7 +425,7 @@ class SwimmerShard:
             swimmers.advance_population(pop.position, pop.direction, pop.previous_sample,
                                         pop.has_history, pop.frozen, pop.velocity, pop.vorticity,
                                         pop.control, dt, self.previous_dt, self.swim_speed,
-                                        self.reorientation_time, self.length, skip)
+                                        self.reorientation_time, self.length, skip, self.threads)
         self.previous_dt = dt
 
     # -- helpers ----------------------------------------------------------

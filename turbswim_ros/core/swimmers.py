@@ -82,6 +82,7 @@ from . import geometry
 from .geometry import dimension_tag, wrap_one
 from .params import ParameterError
 from .random_streams import unit_vectors
+from .row_threads import RowKernel
 
 __all__ = [
     "RELEASE_UNIFORMS", "physical_controls", "release", "arrived", "alignment_factor",
@@ -425,7 +426,7 @@ def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample
     # The loop body stays here: moved into a function of a row (inlined or not), the
     # loop ran 2-3x slower (the arrays passed per row).
     dt, half, multistep, half_ratio, swim, q, length = constants
-    for i in range(position.shape[0]):
+    for i in numba.prange(position.shape[0]):
         if skip[i]:    # a slave that is its master (a twin, core/twins.py): not computed
             continue
         if frozen[i]:  # released at this iteration: sits still, first sampled at the next one
@@ -441,11 +442,14 @@ def _advance_kernel(position: np.ndarray, direction: np.ndarray, previous_sample
         orientation_step(direction, i, w, o, state, q, dims)  # p̂(t + dt)
 
 
+ADVANCE = RowKernel(_advance_kernel)
+
+
 def advance_population(position: np.ndarray, direction: np.ndarray, previous_sample: np.ndarray,
                        has_history: np.ndarray, frozen: np.ndarray, velocity: np.ndarray,
                        vorticity: np.ndarray, control_direction: np.ndarray, dt: float,
                        previous_dt: float, swim_speed: float, reorientation_time: float,
-                       length: float, skip: np.ndarray | None = None) -> None:
+                       length: float, skip: np.ndarray | None = None, threads: int = 1) -> None:
     """One step of eqs. (3)–(4) for a population, in place: the scheme of the module docstring.
 
     ``velocity``, ``vorticity``: the flow sampled at the positions (u only,
@@ -461,17 +465,19 @@ def advance_population(position: np.ndarray, direction: np.ndarray, previous_sam
     only, so the result of a swimmer does not depend on the batch. Rows where
     ``skip`` (bool, optional) is set are left as they are, flags included: the
     slaves that are their master (twins, :mod:`.twins`), not computed.
+    ``threads > 1``: the rows on that many of numba's threads, bitwise the
+    same numbers (:mod:`.row_threads`).
     """
     constants = step_constants(dt, previous_dt, swim_speed, reorientation_time, length)
     dim = position.shape[1]
     if previous_sample.shape != (position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim]):
         raise ValueError(f"previous_sample must have shape {(position.shape[0], PREVIOUS_SAMPLE_WIDTH[dim])} "
                          f"(u, ω, ô per swimmer), got {previous_sample.shape}")
-    _advance_kernel(position, direction, previous_sample, has_history, frozen,
-                    np.asarray(velocity, dtype=np.float64), np.asarray(vorticity, dtype=np.float64),
-                    np.asarray(control_direction, dtype=np.float64),
-                    np.zeros(position.shape[0], dtype=np.bool_) if skip is None else skip, constants,
-                    dimension_tag(dim))
+    ADVANCE(threads, position, direction, previous_sample, has_history, frozen,
+            np.asarray(velocity, dtype=np.float64), np.asarray(vorticity, dtype=np.float64),
+            np.asarray(control_direction, dtype=np.float64),
+            np.zeros(position.shape[0], dtype=np.bool_) if skip is None else skip, constants,
+            dimension_tag(dim))
 
 
 def release(uniforms: np.ndarray, dim: int, length: float,

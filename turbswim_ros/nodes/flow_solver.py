@@ -48,6 +48,7 @@ from ..core.flow import Flow
 from ..core.flow_thread import FlowStepper
 from ..core.iteration import FlowSide, RunClock, reference_scales
 from ..core.params import ParameterError
+from ..core.row_threads import check_threads
 from ..core.shard import needs_velocity_gradient, shard_bounds
 from ..core.stopwatch import Stopwatch
 from ..io.log_policy import LoggingPolicy
@@ -80,6 +81,7 @@ class FlowSolver(GraphNode):
         self.paused = bool(graph["paused"])
         self.policy = LoggingPolicy.from_sections(run, graph)
         self.dns_ahead = bool(run["flow_thread"])      # the DNS steps while the shards' requests come
+        self.sampling_threads = check_threads(run["swimmer_threads"])   # numba's, for the sampling
 
         self.flow = self._build_flow(run, given["flow"])
         self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
@@ -217,7 +219,8 @@ class FlowSolver(GraphNode):
                              (self.snapshot_publisher, "the learner")])
         self._wait_observers(self.sections["graph"]["clock_observers"])
         gradient = needs_velocity_gradient(self.sections["swimmers"])   # surfing, or observed
-        side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient)
+        side = FlowSide(flow, RunClock(self.end_time, self.max_steps), gradient=gradient,
+                        threads=self.sampling_threads)
         # The DNS step of iteration n: in a thread while the requests are served (dns_ahead), else
         # after them, while the shards integrate; the last one always after them.
         steppers, watch = {True: FlowStepper(threaded=True), False: FlowStepper(threaded=False)}, Stopwatch()

@@ -39,6 +39,7 @@ from .. import topics
 from ..core.engine import split_seeds
 from ..core.params import ParameterError
 from ..core.shard import SenseResult, SwimmerShard, sample_width
+from ..core.row_threads import check_threads
 from ..core.states import state_space as make_state_space
 from ..core.grid import BOX_LENGTH
 from ..core.iteration import IterationStart, ShardReport
@@ -66,6 +67,7 @@ class Swimmer(GraphNode):
         self._msg = {"request": SampleRequest, "changes": StateChanges, "arrivals": Arrivals,
                      "states": SwimmerStates, "status": ShardStatus, "observation": ControlObservation}
         self.sections, self.given = declare_sections(self, SECTIONS)
+        self.threads = check_threads(self.sections["run"]["swimmer_threads"])   # numba's, for sense, advance
         self.num_shards = declare_node_parameter(self, NUM_SHARDS)
         self.shard_id = declare_node_parameter(self, SHARD_ID)
         if self.shard_id >= self.num_shards:
@@ -194,7 +196,8 @@ class Swimmer(GraphNode):
                                   omega_rms=float(ref.omega_rms),
                                   epsilon=self.sections["learning"]["epsilon"],
                                   tie_break=self.sections["learning"]["tie_break"], shard_id=self.shard_id,
-                                  num_shards=self.num_shards, time=float(ref.time))
+                                  num_shards=self.num_shards, time=float(ref.time),
+                                  threads=self.threads)
         self.time = float(ref.time)
         # The peers are up and started: while they stay in the ROS graph, a slow discovery is waited for.
         peers = lambda: [topics.FLOW_SOLVER_NODE, topics.LEARNER_NODE]  # noqa: E731

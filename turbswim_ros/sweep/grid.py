@@ -235,10 +235,11 @@ def share_groups(sweep: "Sweep", points: list[Point]) -> list[list[Point]]:
 
 def config_hash(config: Mapping[str, Any]) -> str:
     """A digest of what determines a point's results (not where its files go, nor whether its DNS
-    steps in a thread of its own: ``run.flow_thread`` changes no bit)."""
+    steps in a thread of its own or its swimmers on several: ``run.flow_thread`` and
+    ``run.swimmer_threads`` change no bit)."""
     physics = copy.deepcopy(dict(config))
     run = dict(physics.get("run") or {})
-    for key in ("output", "name", "cache_dir", "flow_thread"):
+    for key in ("output", "name", "cache_dir", "flow_thread", "swimmer_threads"):
         run.pop(key, None)
     physics["run"] = run
     text = json.dumps(physics, sort_keys=True, default=str)

@@ -43,6 +43,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
+from ..core.row_threads import check_threads
 from .cluster import ClusterSpec, Connection, check_available, connect
 from .grid import Point, Sweep, share_groups
 from .point import (INTERRUPTED, LOG_FILE, MARKER, META_FILE, STOP_GRACE_S, PointJob, cache_lock, ensure_flow,
@@ -187,8 +188,11 @@ class SweepRunner:
                 self.say(f"{len(pending)} points in {len(jobs)} process(es): points of one flow share its DNS "
                          f"(sweep.points_per_process = {self.sweep.settings['points_per_process']})")
             durations = [d for d in (marker_wall(self.sweep.point_folder(p)) for p in done) if d > 0]
+            threads = max(int(self.sweep.point_config(p).get("run", {}).get("swimmer_threads", 1)) for p in pending)
             with connect(self.spec, points=len(jobs),
                          sweep_processes=self.sweep.settings["processes"]) as connection:
+                # a point's numba pool is its task's share of the cores (task.point_env)
+                check_threads(threads, pool=int(os.environ.get("NUMBA_NUM_THREADS") or connection.threads))
                 self.say(f"running on {connection.kind}; {connection.dashboard}")
                 self._drive(connection, jobs, durations, len(done), result, started, seen)
             self._wait_for_points(seen)
