@@ -33,6 +33,7 @@ import yaml
 from processes import children, kill_and_list_survivors, orphan_traces
 
 from turbswim_ros import topics
+from turbswim_ros.core.row_threads import available_threads
 
 STEPS = 300
 NUM_SWIMMERS = 200
@@ -139,10 +140,10 @@ def launch_command(config: Path, output: Path, name: str, *extra: str) -> list[s
 
 
 def run_graph(run_built, tmp_path: Path, name: str, *extra: str, sections: dict | None = None,
-              graph: dict | None = None) -> Path:
+              graph: dict | None = None, timeout: float = GRAPH_TIMEOUT_S) -> Path:
     """Run the graph to completion; return its run folder (fails with the graph's output)."""
     config = write_config(tmp_path, sections, graph, name=f"{name}.yaml")
-    result = run_built(launch_command(config, tmp_path / "runs", name, *extra), timeout=GRAPH_TIMEOUT_S)
+    result = run_built(launch_command(config, tmp_path / "runs", name, *extra), timeout=timeout)
     assert result.returncode == 0, (f"the node graph '{name}' failed (exit {result.returncode}):\n"
                                     f"{result.stdout[-6000:]}\n{result.stderr[-3000:]}")
     folder = tmp_path / "runs" / name
@@ -316,20 +317,28 @@ def assert_logs_hold_the_same_messages(graph_log: Path, engine_log: Path) -> Non
             assert g[node] == e[node], f"parameters of {node} differ between the logs"
 
 
-@pytest.mark.parametrize("flow_thread", [False, True], ids=["dns_after", "dns_ahead"])
-def test_the_study_log_level_is_one_policy_for_graph_and_engine(run_built, ros_built, tmp_path, flow_thread):
+@pytest.mark.parametrize("run_section", [
+    {"flow_thread": False}, {"flow_thread": True},
+    # slow: on a fresh clone its nodes compile the threaded kernels first (≈ 1.5 min, quiet machine)
+    pytest.param({"swimmer_threads": 2}, marks=[pytest.mark.slow,
+                                                pytest.mark.skipif(available_threads() < 2, reason="one thread")])],
+    ids=["dns_after", "dns_ahead", "swimmer_threads"])
+def test_the_study_log_level_is_one_policy_for_graph_and_engine(run_built, ros_built, tmp_path, run_section):
     """graph.log_level study: the graph's log holds the engine's messages (no StateChanges, Q every
     log_q_interval iterations and the first and last). With ``run.flow_thread`` the flow solver steps
     the DNS in a thread while it waits for the shards and serves them from a copy of the fields: the
-    same messages (the engine here steps its flow after the swimmers, in one thread)."""
+    same messages (the engine here steps its flow after the swimmers, in one thread). With
+    ``run.swimmer_threads`` the nodes' sampling, sense and advance run on numba's threads, as the
+    engine's do here (and the engine's are the serial run's: ``tests/test_engine.py``)."""
     from turbswim_ros.core.engine import Engine
     from turbswim_ros.io.engine_log import EngineRecorder
 
     study = {"log_level": "study", "log_q_interval": 25, "log_samples_interval": 0}
     folder = run_graph(run_built, tmp_path, "study", "--shards", "2", graph=study,
-                       sections={"run": {"flow_thread": flow_thread}})
+                       sections={"run": run_section}, timeout=600 if "swimmer_threads" in run_section else
+                       GRAPH_TIMEOUT_S)
     config = {key: dict(value) for key, value in BASE.items()}
-    config["run"]["flow_thread"] = flow_thread     # the run section's record: the graph's
+    config["run"].update(run_section)               # the run section's record: the graph's
     config["graph"] = {**GRAPH, **study}
     config["num_shards"] = 2
     engine_log = tmp_path / "engine_study.mcap"

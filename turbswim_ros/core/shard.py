@@ -428,6 +428,22 @@ class SwimmerShard:
                                         self.reorientation_time, self.length, skip, self.threads)
         self.previous_dt = dt
 
+    def warm_up(self) -> None:
+        """Compile this shard's sense and advance kernels (serial or threaded, :mod:`.row_threads`)
+        by running them once on a copy of the shard with zero samples; the shard is untouched.
+
+        A node calls it before it joins the lockstep: a cold threaded compilation takes about a
+        minute a kernel, longer than the lockstep's waits (``graph.timeout_s``), and numba caches it
+        for the next start."""
+        import copy
+
+        twin = copy.deepcopy(self)
+        rows = len(twin.sample_positions())
+        q = np.zeros((self.state_space.num_states, self.state_space.num_actions))
+        twin.sense(np.zeros((rows, self.sample_width)), 0, 0.0, 1e-3,
+                   q if self.controller == "adversarial_q" else None)
+        twin.advance(1e-3)
+
     # -- helpers ----------------------------------------------------------
     def _arrivals(self, time: float, arrived_master: np.ndarray, arrived_naive: np.ndarray) -> Arrivals:
         ids = np.concatenate([self.master.ids[arrived_master], self.naive.ids[arrived_naive]])

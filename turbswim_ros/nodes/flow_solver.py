@@ -46,7 +46,7 @@ from .. import topics
 from ..core.engine import build_flow, split_seeds
 from ..core.flow import Flow
 from ..core.flow_thread import FlowStepper
-from ..core.iteration import FlowSide, RunClock, reference_scales
+from ..core.iteration import FlowSide, HeldFields, RunClock, reference_scales
 from ..core.params import ParameterError
 from ..core.row_threads import check_threads
 from ..core.shard import needs_velocity_gradient, shard_bounds
@@ -84,6 +84,9 @@ class FlowSolver(GraphNode):
         self.sampling_threads = check_threads(run["swimmer_threads"])   # numba's, for the sampling
 
         self.flow = self._build_flow(run, given["flow"])
+        if self.sampling_threads > 1:   # compile the threaded sampling now, not within the lockstep
+            HeldFields(self.flow.sampling_fields(), None, self.flow.length, self.sampling_threads).sample(
+                np.zeros((1, self.flow.dim)))
         self.u_rms, self.omega_rms, self.tau_omega = reference_scales(self.flow)
         self.start_time = self.flow.time
         self.end_time = self.start_time + run["duration"] * self.tau_omega

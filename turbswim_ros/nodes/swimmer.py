@@ -198,6 +198,8 @@ class Swimmer(GraphNode):
                                   tie_break=self.sections["learning"]["tie_break"], shard_id=self.shard_id,
                                   num_shards=self.num_shards, time=float(ref.time),
                                   threads=self.threads)
+        if self.threads > 1:            # compile the threaded kernels now, not within the lockstep
+            self.shard.warm_up()
         self.time = float(ref.time)
         # The peers are up and started: while they stay in the ROS graph, a slow discovery is waited for.
         peers = lambda: [topics.FLOW_SOLVER_NODE, topics.LEARNER_NODE]  # noqa: E731
