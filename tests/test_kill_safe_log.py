@@ -95,6 +95,11 @@ def start_graph(spawn_built, tmp_path: Path, name: str) -> tuple[subprocess.Pope
                                            "mcap_flush_interval": FLUSH_INTERVAL_S, "log_samples_interval": 0})
     process = spawn_built(launch_command(config, tmp_path / "runs", name, "--shards", "2"))
     wait_for_lockstep(process, step=KILL_STEP, timeout=240)
+    # What a kill loses is bounded in time (the open chunk: at most a flush interval, the learner's
+    # timer flushes it), not in steps: a graph that ran its first KILL_STEP iterations within one
+    # interval had flushed none of them yet (a fresh clone's suite once saw "the log ends at step -1").
+    # The kill comes four intervals after step KILL_STEP, so the log must reach it, at any rate.
+    time.sleep(4 * FLUSH_INTERVAL_S)
     return process, tmp_path / "runs" / name / "graph.mcap"
 
 
