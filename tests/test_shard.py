@@ -316,3 +316,23 @@ def test_a_master_entering_a_state_takes_the_epsilon_greedy_action_of_its_own_dr
         entries += entered.size
         shard.advance(dt)
     assert entries > 300, f"expected many state entries, got {entries}"
+
+
+@pytest.mark.parametrize("controller", ["adversarial_q", "naive", "surfing", "compensating", "external"])
+def test_a_warm_up_leaves_the_shard_as_it_was(controller):
+    """SwimmerShard.warm_up (a node compiles its kernels before the lockstep) runs sense and advance
+    on a copy: the shard then runs bitwise as one that was never warmed up."""
+    q = np.random.default_rng(3).standard_normal((12, 4))
+    warmed, cold = make_shard(controller=controller), make_shard(controller=controller)
+    sample = cellular_samples
+    if controller == "surfing":      # u, ω and the velocity gradient's four columns
+        sample = lambda p: np.concatenate([cellular_samples(p), np.zeros((len(p), 4))], axis=1)  # noqa: E731
+    run([warmed], 3, q, sample=sample)
+    run([cold], 3, q, sample=sample)
+    warmed.warm_up()
+    for a, b in zip(run([warmed], 30, q, sample=sample), run([cold], 30, q, sample=sample)):
+        assert a[0].swimmer_id.tolist() == b[0].swimmer_id.tolist() and np.array_equal(a[0].reward, b[0].reward)
+        assert np.array_equal(a[1], b[1])
+    for p, r in zip(warmed.populations, cold.populations):
+        assert np.array_equal(p.position, r.position) and np.array_equal(p.direction, r.direction)
+    assert np.array_equal(warmed.state, cold.state) and np.array_equal(warmed.twin, cold.twin)
