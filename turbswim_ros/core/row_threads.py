@@ -8,8 +8,8 @@ loops are written with ``numba.prange``, which is ``range`` in the serial
 compilation; :class:`RowKernel` compiles the same Python function a second
 time with ``parallel=True``, and numba's threads then take blocks of rows.
 Each row is computed by the same operations either way (no ``fastmath``, no
-reduction), so a run is bitwise the same for any number of threads
-(``tests/test_row_threads.py``).
+floating-point reduction), so a run is bitwise the same for any number of
+threads (``tests/test_engine.py::test_threads_change_nothing``, 2D and 3D).
 
 Threads pay only where a core is free: two vCPUs running compute at once slow
 each other, and an OpenMP team whose cores are busy waits for its slowest
@@ -40,10 +40,12 @@ def check_threads(threads: Any, name: str = "run.swimmer_threads", pool: int | N
     ``name`` and that range. ``pool``: numba's threads where the kernels will run, by default this
     process's (:func:`available_threads`); a sweep checks its points' pool before it starts them."""
     top = available_threads() if pool is None else int(pool)
+    detail = f"NUMBA_NUM_THREADS = {top} in this process" if pool is None else \
+        f"a point's process has {top} numba thread(s)"
     if isinstance(threads, bool) or not isinstance(threads, (int, float)) or int(threads) != threads \
             or not 1 <= threads <= top:
         raise ParameterError(f"parameter '{name}' = {threads!r} is invalid: allowed an integer in [1, {top}] "
-                             f"(numba's threads in this process, NUMBA_NUM_THREADS = {top})")
+                             f"({detail})")
     return int(threads)
 
 
