@@ -48,6 +48,7 @@ from .cluster import ClusterSpec, Connection, check_available, connect
 from .grid import Point, Sweep, share_groups
 from .point import (INTERRUPTED, LOG_FILE, MARKER, META_FILE, STOP_GRACE_S, PointJob, cache_lock, ensure_flow,
                     finish_point, is_complete, marker_wall, point_job, prepare_point, run_point)
+from .task import point_env, run_point_task
 
 
 @dataclass
@@ -191,8 +192,8 @@ class SweepRunner:
             threads = max(int(self.sweep.point_config(p).get("run", {}).get("swimmer_threads", 1)) for p in pending)
             with connect(self.spec, points=len(jobs),
                          sweep_processes=self.sweep.settings["processes"]) as connection:
-                # a point's numba pool is its task's share of the cores (task.point_env)
-                check_threads(threads, pool=int(os.environ.get("NUMBA_NUM_THREADS") or connection.threads))
+                # a point's numba pool: what its process's environment will say (task.point_env)
+                check_threads(threads, pool=int(point_env(connection.threads, worker="")["NUMBA_NUM_THREADS"]))
                 self.say(f"running on {connection.kind}; {connection.dashboard}")
                 self._drive(connection, jobs, durations, len(done), result, started, seen)
             self._wait_for_points(seen)
@@ -208,8 +209,6 @@ class SweepRunner:
         stop signal), report progress."""
         from distributed import Event
         from distributed import wait as wait_for
-
-        from .task import run_point_task
 
         if self._stop_signal is not None:   # stopped while the cluster started: submit nothing
             return
