@@ -274,3 +274,51 @@ def test_cluster_options_are_rejected_by_name(tmp_path, capsys):
                        (["--cluster", "scheduler"], "scheduler"), (["--processes", "-1"], "processes")):
         assert main(["run", str(path), *argv]) == 2, argv
         assert f"'{name}'" in capsys.readouterr().err, f"{argv} must be refused naming '{name}'"
+
+
+def _worker_housekeeping(dask_worker) -> dict:
+    calls = dask_worker.periodic_callbacks
+    return {"tick ms": calls["tick"].callback_time, "system monitor ms": calls["monitor"].callback_time,
+            "profiler": "profile" in calls, "memory monitor ms": calls["memory_monitor"].callback_time}
+
+
+def _scheduler_housekeeping(dask_scheduler) -> dict:
+    calls = dask_scheduler.periodic_callbacks
+    return {"tick ms": calls["tick"].callback_time, "system monitor ms": calls["monitor"].callback_time,
+            "stealing": "stealing" in dask_scheduler.extensions}
+
+
+def test_the_embedded_cluster_runs_its_housekeeping_slowly():
+    """The LocalCluster a sweep starts has SWEEP_DASK_CONFIG in its scheduler and its worker processes.
+
+    Dask's watchdog (20 ms), profiler (10 ms) and monitors took 11-13 % of a
+    core from the points beside an idle two-worker cluster (bench/sweep_cluster.py);
+    what counts is the running callbacks, not the config echoed back.
+    """
+    from turbswim_ros.sweep.cluster import connect
+
+    with connect(ClusterSpec(processes=2), points=2) as connection:
+        workers = connection.client.run(_worker_housekeeping)
+        scheduler = connection.client.run_on_scheduler(_scheduler_housekeeping)
+    assert len(workers) == 2, workers
+    for address, seen in workers.items():
+        assert seen == {"tick ms": 1000, "system monitor ms": 5000, "profiler": False,
+                        "memory monitor ms": 1000}, (address, seen)
+    assert scheduler == {"tick ms": 1000, "system monitor ms": 5000, "stealing": False}, scheduler
+
+
+def test_the_documented_environment_of_a_cluster_you_start_is_the_sweeps():
+    """docs/distributed.md's ``export DASK_...`` lines set exactly SWEEP_DASK_CONFIG, as Dask reads them."""
+    import re
+
+    import dask
+
+    from turbswim_ros.sweep.cluster import SWEEP_DASK_CONFIG
+
+    text = (REPO / "docs" / "distributed.md").read_text(encoding="utf-8")
+    exported = dict(re.findall(r"\b(DASK_[A-Z_]+)=(\S+)", text))
+    assert exported, "docs/distributed.md exports no DASK_ variable"
+    seen = dask.config.collect_env(exported)   # Dask's own reading of DASK_ variables
+    read = {k: dask.config.get(k, config=seen) for k in SWEEP_DASK_CONFIG}
+    assert read == SWEEP_DASK_CONFIG, read
+    assert len(exported) == len(SWEEP_DASK_CONFIG), sorted(exported)

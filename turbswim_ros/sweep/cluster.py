@@ -52,6 +52,24 @@ CLUSTER_PARAMETERS: tuple[Parameter, ...] = (
 )
 """The command line's cluster options (``sweep run --cluster ...``), validated at start-up."""
 
+SWEEP_DASK_CONFIG: dict[str, Any] = {
+    # One point per worker at a time, queued on the scheduler, not on a busy worker,
+    # so there is nothing for work stealing to move.
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.scheduler.work-stealing": False,
+    # The housekeeping of a cluster whose every task waits minutes for a point's process.
+    # With Dask's defaults an idle two-worker LocalCluster used 11-13 % of a core here,
+    # taken from the points beside it: the event-loop watchdog every 20 ms, each worker's
+    # statistical profiler every 10 ms and its memory monitor every 100 ms, the system
+    # monitor every 0.5 s. Stretched as below, 1.3 % (bench/sweep_cluster.py).
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""The Dask settings of a cluster :func:`connect` starts (the scheduler's and, through their nannies,
+the workers'); a cluster reached at ``--scheduler`` keeps its own."""
+
 MISSING_JOBQUEUE = ("--cluster slurm needs the optional package dask-jobqueue, which is not installed "
                     "in {python}; install it with: {python} -m pip install dask-jobqueue")
 
@@ -165,8 +183,7 @@ def connect(spec: ClusterSpec, *, points: int, sweep_processes: int = 0) -> Iter
         with client:
             yield Connection(client, f"scheduler {spec.scheduler}", dashboard_line(client))
         return
-    # One point per worker at a time (queued on the scheduler, not on a busy worker).
-    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+    with dask.config.set(SWEEP_DASK_CONFIG):
         if spec.cluster == "slurm":
             cluster, threads, kind = _slurm(spec), 1, f"slurm ({spec.jobs} job(s) of {spec.cores} worker(s))"
         else:
