@@ -14,7 +14,9 @@
 # (bench/paper_point.py --share 12). Measured again 2026-12-24 (quiet, with
 # the twins of docs/swimmers.md): a point alone 10.7-11.3 min; two points on one
 # DNS with run.flow_thread: true, 10.7 min each; rows of four on one DNS
-# 28.7-29.4 min (docs/reproduction.md 5.5-5.7). The paper's own δt = 5·10⁻⁴
+# 28.7-29.4 min (docs/reproduction.md 5.5-5.7). As this file runs them (12 points
+# a process on one DNS, two seeds at once on the two cores): 24 points in 1 h 11 min,
+# 5.7-5.9 min a point (docs/reproduction.md 5.12). The paper's own δt = 5·10⁻⁴
 # (flow.dt_max: 0.0005) would cost ≈ 12× more.
 sweep:
   name: paper
