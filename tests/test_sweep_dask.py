@@ -291,7 +291,7 @@ def _scheduler_housekeeping(dask_scheduler) -> dict:
 def test_the_embedded_cluster_runs_its_housekeeping_slowly():
     """The LocalCluster a sweep starts has SWEEP_DASK_CONFIG in its scheduler and its worker processes.
 
-    Dask's watchdog (20 ms), profiler (10 ms) and monitors took 11-13 % of a
+    Dask's watchdog (20 ms), profiler (10 ms) and monitors took 7-13 % of a
     core from the points beside an idle two-worker cluster (bench/sweep_cluster.py);
     what counts is the running callbacks, not the config echoed back.
     """

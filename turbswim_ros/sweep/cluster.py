@@ -58,7 +58,7 @@ SWEEP_DASK_CONFIG: dict[str, Any] = {
     "distributed.scheduler.worker-saturation": 1.0,
     "distributed.scheduler.work-stealing": False,
     # The housekeeping of a cluster whose every task waits minutes for a point's process.
-    # With Dask's defaults an idle two-worker LocalCluster used 11-13 % of a core here,
+    # With Dask's defaults an idle two-worker LocalCluster used 7-13 % of a core here,
     # taken from the points beside it: the event-loop watchdog every 20 ms, each worker's
     # statistical profiler every 10 ms and its memory monitor every 100 ms, the system
     # monitor every 0.5 s. Stretched as below, 1.3 % (bench/sweep_cluster.py).
