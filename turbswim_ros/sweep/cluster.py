@@ -67,8 +67,9 @@ SWEEP_DASK_CONFIG: dict[str, Any] = {
     "distributed.worker.profile.enabled": False,
     "distributed.worker.memory.monitor-interval": "1s",
 }
-"""The Dask settings of a cluster :func:`connect` starts (the scheduler's and, through their nannies,
-the workers'); a cluster reached at ``--scheduler`` keeps its own."""
+"""The Dask settings of a cluster :func:`connect` starts: a LocalCluster's scheduler and, through their
+nannies, its workers; for Slurm, the scheduler in this process only (the jobs' workers read their own
+environment). A cluster reached at ``--scheduler`` keeps its own (``docs/distributed.md``)."""
 
 MISSING_JOBQUEUE = ("--cluster slurm needs the optional package dask-jobqueue, which is not installed "
                     "in {python}; install it with: {python} -m pip install dask-jobqueue")

@@ -3,7 +3,7 @@
 # processes at once on the two cores, each in one thread (run.flow_thread off). In a
 # folder of its own, so that every point runs: what a point of the preset costs, measured
 # end to end, and an end-to-end check of the seed-5 points of B̃ = 0.5 and the seed-6
-# point (2, 0.5) already in runs/sweeps/paper (byte for byte, docs/reproduction.md 5.13).
+# point (2, 0.5) already in runs/sweeps/paper (byte for byte, docs/reproduction.md 5.12).
 # Same name and parameters as config/sweep_paper.yaml: the new points count there.
 #
 #   tools/env.sh python -P -m turbswim_ros.cli.sweep run docs/reproduction/sweeps/paper_seed56_grid.yaml
