@@ -20,6 +20,7 @@ process, so a test that saw a node start would fail on its output.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import subprocess
 import zipfile
@@ -225,3 +226,41 @@ def test_a_disk_that_fills_under_the_graph_stops_it_in_one_line(spawn_built, ros
         f"the learner must name the path and the OS error: {said}\n{text[-3000:]}")
     left = [p.name for p in output.rglob(".*")]
     assert not left, f"temporary files left behind: {left}"
+
+
+@pytest.mark.parametrize("fault, raised", [(OSError(28, "No space left on device"), True),
+                                           (ValueError("absurd contents"), False)])
+def test_a_callback_whose_own_output_fails_stops_the_node_and_drops_nothing(rclpy_context, fault, raised):
+    """A subscription's callback that cannot write (a full disk) is the node's fault, not the message's:
+    the spin raises the ``OSError`` (the run ends with its one line) and nothing is counted as dropped;
+    any other exception is the message's, counted and dropped, and the spin goes on."""
+    import time
+
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from turbswim_ros.nodes.runner import GraphNode, StopFlag
+
+    topic = "/turbswim_test/callback_fault"
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node = GraphNode("callback_fault", StopFlag(), context=rclpy_context)
+    sender = rclpy.create_node("callback_fault_sender", context=rclpy_context)
+    calls = []
+
+    def callback(msg) -> None:
+        calls.append(msg.data)
+        raise fault
+
+    try:
+        node.subscribe(String, topic, callback, qos)
+        sender.create_publisher(String, topic, qos).publish(String(data="a state change"))
+        deadline = time.monotonic() + 60
+        with pytest.raises(OSError) if raised else contextlib.nullcontext():
+            while not calls and time.monotonic() < deadline:
+                node.spin_once(0.1)
+        assert calls == ["a state change"], "the message never reached the callback"
+        assert node.dropped == (0 if raised else 1), node.rejections.text()
+    finally:
+        sender.destroy_node()
+        node.destroy_node()

@@ -274,8 +274,11 @@ class GraphNode(Node):
         (``raw=True``: the callback gets the bytes), so foreign bytes that do not
         deserialize, and any refusal by the callback (:class:`Rejected`,
         ``ProtocolError``, or another exception on absurd contents), are counted
-        in :attr:`rejections` under ``topic`` and logged, never raised. The
-        reader keeps at least :data:`READER_DEPTH` messages.
+        in :attr:`rejections` under ``topic`` and logged, never raised. An
+        ``OSError`` is the node's own output failing (the learner's log on a
+        full disk), not the message's fault: it is raised from the spin, so the
+        run ends with one line naming the path, and nothing is counted as
+        dropped. The reader keeps at least :data:`READER_DEPTH` messages.
 
         ``senders`` (node name -> role): only the publishers of these graph
         nodes are accepted (:class:`~.senders.SenderPin`; unless
@@ -303,6 +306,8 @@ class GraphNode(Node):
                 callback(msg)
             except (Rejected, ProtocolError) as exc:
                 self.drop(f"message on {topic}", str(exc), topic)
+            except OSError:                           # the node's own output failed (a full disk):
+                raise                                 # not the message's fault; the run ends, one line
             except Exception as exc:                  # contents no check foresaw: refuse, say what
                 self.drop(f"message on {topic}", f"invalid ({type(exc).__name__}: {exc})", topic)
             finally:
