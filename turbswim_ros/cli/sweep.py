@@ -4,6 +4,7 @@
     python -m turbswim_ros.cli.sweep run FILE --scheduler tcp://10.0.0.1:8786      # an existing Dask cluster
     python -m turbswim_ros.cli.sweep run FILE --cluster slurm --queue short --walltime 02:00:00 --cores 16
     python -m turbswim_ros.cli.sweep aggregate config/sweep_quick.yaml | runs/sweeps/quick [--out DIR]
+    python -m turbswim_ros.cli.sweep aggregate runs/sweeps/paper /other/host/runs/sweeps/paper old/points.csv --out DIR
     python -m turbswim_ros.cli.sweep list config/sweep_quick.yaml
     python -m turbswim_ros.cli.sweep summarize config/sweep_quick.yaml     # summaries again from the logs
     python -m turbswim_ros.cli.sweep evaluate config/sweep_quick.yaml --seeds 101 102 103 [--duration 150]
@@ -17,7 +18,10 @@ or SIGTERM stops the running points, which are redone next time; completed
 ones are kept), shows points done, running, failed and the estimated time
 left, prints the Dask dashboard's address, and aggregates at the end.
 ``aggregate`` writes ``table.md``, ``table.csv``, ``points.csv``,
-``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``).
+``aggregate.json`` and ``figure*.png`` into the sweep folder (or ``--out``); given
+several sweep folders, sweep files or ``points.csv`` files it combines their points
+(:mod:`turbswim_ros.sweep.sources`: a point found twice counts once if its numbers
+agree, else the sources are refused) into ``--out``.
 ``list`` prints the points and whether each is done; ``summarize`` makes every
 completed point's summary again from its log with the current estimators (after
 a fix of the report code; nothing is rerun) and aggregates. ``evaluate`` runs each
@@ -72,8 +76,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                      help="reruns of a point whose process failed (default 1)")
     run.add_argument("--no-aggregate", action="store_true", help="do not aggregate when all points are done")
     run.add_argument("--report-every", type=float, default=10.0, help="seconds between progress lines")
-    agg = commands.add_parser("aggregate", help="tables and figure from a sweep file or sweep folder")
-    agg.add_argument("target", help="sweep YAML file or sweep folder")
+    agg = commands.add_parser("aggregate", help="tables and figure from a sweep file or sweep folder "
+                              "(or several, and points.csv files, combined)")
+    agg.add_argument("target", nargs="+", help="sweep YAML file, sweep folder or points.csv; several are "
+                     "combined (seeds run in other folders or on other hosts; --out required)")
     agg.add_argument("--out", default=None, help="output folder (default: the sweep folder)")
     agg.add_argument("--inset", type=_inset, default=None, metavar="VS,B",
                      help="point whose P^>(T) is the inset (default: from the sweep file)")
@@ -116,8 +122,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "aggregate":
             from ..sweep.aggregate import aggregate
 
-            result = aggregate(args.target, args.out, figures=not args.no_figures, inset=args.inset)
+            targets = args.target[0] if len(args.target) == 1 else args.target
+            result = aggregate(targets, args.out, figures=not args.no_figures, inset=args.inset)
             print(Path(result.files["table_md"]).read_text(encoding="utf-8"))
+            if result.duplicates:
+                print(f"sweep: {len(result.duplicates)} point(s) found in several sources with the same "
+                      f"numbers, counted once: {', '.join(result.duplicates)}", file=sys.stderr)
             for name, path in result.files.items():
                 print(f"{name}: {path}")
             return 0

@@ -88,6 +88,8 @@ class PointRow:
     ratio_km_high: float = math.nan
     ratio_km_interval: str = ""
     ratio_rate: float = math.nan
+    # where the row was read: its sweep folder, or the points.csv (and the folder it recorded)
+    source: str = ""
 
 
 @dataclass
@@ -309,7 +311,7 @@ def learning_data(rows: Sequence[PointRow], variant: str, swim_speed_ratio: floa
         folder = Path(r.folder)
         log_path = folder / r.log if r.log else folder / "run.mcap"
         csv_path = log_path.parent / "arrivals.csv"
-        if not csv_path.is_file():
+        if not r.folder or not csv_path.is_file():
             continue
         log = ArrivalLog.load(csv_path)
         tau = r.tau_omega
@@ -328,6 +330,9 @@ def inset_data(rows: Sequence[PointRow], variant: str, swim_speed_ratio: float,
     """The window arrivals of every seed of one (variant, Ṽ_s, B̃), pooled, for the inset CCDF."""
     chosen = [r for r in rows if r.variant == variant and math.isclose(r.swim_speed_ratio, swim_speed_ratio)
               and math.isclose(r.reorientation_ratio, reorientation_ratio)]
+    if not chosen:
+        return None
+    chosen = [r for r in chosen if r.folder]       # rows read from a points.csv: numbers, no arrivals
     if not chosen:
         return None
     pooled: dict[str, list[np.ndarray]] = {"smart": [], "naive": []}
@@ -425,6 +430,7 @@ class Aggregate:
     groups: list[GroupRow]
     missing: list[str]
     files: dict[str, Path]
+    duplicates: list[str] = field(default_factory=list)   # points read from several sources, counted once
 
 
 def resolve_target(target: str | Path) -> tuple[Path, Sweep | None]:
@@ -441,20 +447,33 @@ def resolve_target(target: str | Path) -> tuple[Path, Sweep | None]:
     return sweep.folder, sweep
 
 
-def aggregate(target: str | Path, out: str | Path | None = None, *, figures: bool = True,
-              inset: tuple[float, float] | None = None) -> Aggregate:
+def aggregate(target: str | Path | Sequence[str | Path], out: str | Path | None = None, *,
+              figures: bool = True, inset: tuple[float, float] | None = None) -> Aggregate:
     """Read a sweep's completed points; write the tables and figures into ``out`` (default: the sweep folder).
 
     ``target`` is a sweep file (only its grid's points are read; the others
-    are listed as missing) or a sweep folder (every completed point).
+    are listed as missing), a sweep folder (every completed point), a
+    ``points.csv`` of an earlier aggregate, or several of them combined
+    (:func:`.sources.read_sources`: seeds run in other folders or on other
+    machines); several need ``out``. ``ValueError`` when ``out`` is missing
+    there, :class:`.sources.SourceConflict` when the sources disagree.
     """
-    folder, sweep = resolve_target(target)
-    names = [p.name for p in sweep.points] if sweep is not None and not Path(target).is_dir() else None
-    rows, missing = collect_points(folder, names)
+    from .sources import read_sources
+
+    targets = [target] if isinstance(target, (str, Path)) else list(target)
+    read = read_sources(targets)
+    rows, missing = read.rows, read.missing
+    sweep = read.sweeps[0] if read.sweeps else None
+    if out is None:
+        if len(targets) > 1 or not read.folders:
+            raise ValueError("several sources, or a points.csv, need an output folder (--out): the "
+                             "combined tables would overwrite one sweep's own")
+        out = read.folders[0]
     groups = group_points(rows)
-    out = Path(out) if out is not None else folder
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    title = f"Sweep {sweep.settings['name']}" if sweep is not None else f"Sweep {folder.name}"
+    title = (f"Sweep {sweep.settings['name']}" if sweep is not None
+             else f"Sweep {read.folders[0].name if read.folders else out.name}")
     files = {"points_csv": write_csv(out / "points.csv", rows),
              "table_csv": write_csv(out / "table.csv", groups)}
     md = out / "table.md"
@@ -502,13 +521,15 @@ def aggregate(target: str | Path, out: str | Path | None = None, *, figures: boo
             drawn = evaluation_figure(rows, out / "evaluation.png", title=f"{title}: frozen evaluation")
             if drawn is not None:
                 files["evaluation_figure"] = drawn
-    summary = {"folder": str(folder), "points": len(rows), "missing": missing, "evaluation": evaluated,
+    summary = {"folder": str(read.folders[0]) if len(read.folders) == 1 else "",
+               "sources": [str(t) for t in targets],
+               "duplicates": read.duplicates, "points": len(rows), "missing": missing, "evaluation": evaluated,
                "groups": [asdict(g) for g in groups], "rows": [asdict(r) for r in rows],
                "files": {k: str(v) for k, v in files.items()}}
     js = out / "aggregate.json"
     js.write_text(json.dumps(finite_json(summary), indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
     files["aggregate_json"] = js
-    return Aggregate(rows, groups, missing, files)
+    return Aggregate(rows, groups, missing, files, read.duplicates)
 
 
 __all__ = ["Aggregate", "GroupRow", "PointRow", "aggregate", "collect_points", "group_points", "inset_data", "learning_data",
