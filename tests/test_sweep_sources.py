@@ -19,7 +19,7 @@ import shutil
 import pytest
 
 from test_sweep import _hand_made_point, _with_estimators
-from turbswim_ros.sweep.aggregate import aggregate
+from turbswim_ros.sweep.aggregate import aggregate, inset_data, learning_data
 from turbswim_ros.sweep.sources import SourceConflict, read_points_csv, read_sources
 
 # KM ⟨T⟩ (smart, naive) of seeds 1..5 at two points: ratios differ per seed, so any lost or doubled
@@ -80,6 +80,8 @@ def test_a_points_csv_gives_back_its_rows_to_the_last_bit(tmp_path):
     assert numbers(read) == numbers(made.rows)
     assert any(r.ratio_km_interval == "block bootstrap (12 blocks)" for r in read)
     assert all(isinstance(r.seed, int) and isinstance(r.smart_arrivals, int) for r in read)
+    assert inset_data(read, "default", 1.0, 0.5) is None, "a csv row has no arrivals to pool"
+    assert learning_data(read, "default", 1.0, 0.5) == []
 
 
 def test_a_point_in_two_sources_counts_once_if_its_numbers_agree_and_is_refused_if_not(tmp_path, capsys):

@@ -137,6 +137,8 @@ def _num(value: Any) -> float:
 def _controller_of(rows: Sequence[PointRow]) -> str:
     """The smart swimmers' controller of a variant's points (their ``summary.json``)."""
     for row in rows:
+        if not row.folder:                       # a row of a points.csv: its folder is elsewhere
+            continue
         try:
             summary = json.loads((Path(row.folder) / "summary.json").read_text(encoding="utf-8"))
             return str(summary["controller"]["name"])
@@ -329,10 +331,8 @@ def inset_data(rows: Sequence[PointRow], variant: str, swim_speed_ratio: float,
                reorientation_ratio: float) -> dict[str, Any] | None:
     """The window arrivals of every seed of one (variant, Ṽ_s, B̃), pooled, for the inset CCDF."""
     chosen = [r for r in rows if r.variant == variant and math.isclose(r.swim_speed_ratio, swim_speed_ratio)
-              and math.isclose(r.reorientation_ratio, reorientation_ratio)]
-    if not chosen:
-        return None
-    chosen = [r for r in chosen if r.folder]       # rows read from a points.csv: numbers, no arrivals
+              and math.isclose(r.reorientation_ratio, reorientation_ratio)
+              and r.folder]                        # a points.csv's rows: numbers, no arrivals
     if not chosen:
         return None
     pooled: dict[str, list[np.ndarray]] = {"smart": [], "naive": []}
