@@ -122,3 +122,26 @@ def test_seeds_of_other_windows_are_not_averaged_and_several_sources_need_an_out
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     assert main(["aggregate", str(tmp_path / "other.csv"), "--out", str(tmp_path / "x")]) == 2
     assert "is not a sweep's points.csv: no column(s)" in capsys.readouterr().err
+
+
+# docs/reproduction.md 5.14: what the paper's grid over eight seeds says, point by point (Ṽ_s, B̃)
+PAPER_GRID_VERDICTS = {
+    (0.5, 0.25): "smart faster", (1.0, 0.25): "smart faster", (1.5, 0.25): "not resolved",
+    (2.0, 0.25): "not resolved", (0.5, 0.5): "smart faster", (1.0, 0.5): "smart faster",
+    (1.5, 0.5): "smart faster", (2.0, 0.5): "smart faster", (0.5, 2.0): "smart faster",
+    (1.0, 2.0): "smart faster", (1.5, 2.0): "not resolved", (2.0, 2.0): "smart faster"}
+
+
+def test_the_shipped_table_of_the_paper_grid_gives_the_verdicts_the_docs_state(tmp_path):
+    """The per-run table of docs/reproduction (8 seeds × 12 points), aggregated again from the csv alone:
+    every point has its eight seeds, and the verdicts and counts are those docs/reproduction.md states."""
+    from pathlib import Path
+
+    shipped = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "paper_grid_all_seeds_points.csv"
+    made = aggregate(shipped, tmp_path, figures=False)
+    assert len(made.rows) == 96 and {g.n_seeds for g in made.groups} == {8}
+    verdicts = {(g.swim_speed_ratio, g.reorientation_ratio): g.verdict.split(" (")[0] for g in made.groups}
+    assert verdicts == PAPER_GRID_VERDICTS
+    assert sum(r.ratio_km < 1.0 for r in made.rows) == 88, "the KM ratio is below 1 in 88 of the 96 runs"
+    slower = sorted(r.name for r in made.rows if r.ratio_km_low > 1.0)
+    assert slower == ["Vs1.50_B0.25_seed1", "Vs1.50_B0.25_seed7", "Vs1.50_B2.00_seed7", "Vs2.00_B0.25_seed8"]
