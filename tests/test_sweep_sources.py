@@ -122,6 +122,10 @@ def test_seeds_of_other_windows_are_not_averaged_and_several_sources_need_an_out
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     assert main(["aggregate", str(tmp_path / "other.csv"), "--out", str(tmp_path / "x")]) == 2
     assert "is not a sweep's points.csv: no column(s)" in capsys.readouterr().err
+    good = aggregate(tmp_path / "a", tmp_path / "agg", figures=False).files["points_csv"].read_text().splitlines()
+    (tmp_path / "cut.csv").write_text("\n".join([good[0], good[1], good[2][:40]]) + "\n")   # a copy cut short
+    assert main(["aggregate", str(tmp_path / "cut.csv"), "--out", str(tmp_path / "x")]) == 2
+    assert "cut.csv, line 3:" in capsys.readouterr().err
 
 
 # docs/reproduction.md 5.14: what the paper's grid over eight seeds says, point by point (Ṽ_s, B̃)

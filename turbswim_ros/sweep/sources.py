@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -42,13 +42,15 @@ class SourceConflict(ValueError):
     """Two sources give different numbers for one point, or mix protocols within a (Ṽ_s, B̃)."""
 
 
+@dataclass
 class Sources:
     """What :func:`read_sources` read: the rows, the points missing from sweep files, the sweeps."""
 
-    def __init__(self, rows: list[PointRow], missing: list[str], sweeps: list[Sweep], folders: list[Path],
-                 duplicates: list[str]) -> None:
-        self.rows, self.missing, self.sweeps, self.folders = rows, missing, sweeps, folders
-        self.duplicates = duplicates          # point names read from more than one source (same numbers)
+    rows: list[PointRow]
+    missing: list[str]                    # points of a sweep file's grid that no source holds completed
+    sweeps: list[Sweep]                   # the sweeps of the sweep files and folders, in order
+    folders: list[Path]                   # the sweep folders read
+    duplicates: list[str]                 # point names read from more than one source (same numbers)
 
 
 def _value(text: str, kind: Any) -> Any:
@@ -73,7 +75,7 @@ def read_points_csv(path: str | Path) -> list[PointRow]:
         rows = []
         for number, record in enumerate(reader, start=2):
             try:
-                values = {name: _value(text, kinds[name]) for name, text in record.items() if name in kinds}
+                values = {name: _value(text or "", kinds[name]) for name, text in record.items() if name in kinds}
             except ValueError as exc:
                 raise ValueError(f"{path}, line {number}: {exc}") from None
             recorded = values.get("folder", "")
