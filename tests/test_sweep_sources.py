@@ -71,6 +71,10 @@ def test_folders_and_a_points_csv_combined_equal_one_folder_of_every_point(tmp_p
     # and the combined points.csv is itself a source: aggregated again, the same groups
     again = aggregate(combined.files["points_csv"], tmp_path / "again", figures=False)
     same_groups(again.groups, whole.groups)
+    # with a folder of the same runs after it, each row keeps the copy that has its folder
+    both = read_sources([combined.files["points_csv"], tmp_path / "host_a"])
+    kept = {r.seed: r.folder for r in both.rows if r.swim_speed_ratio == 1.0}
+    assert kept[1].startswith(str(tmp_path / "host_a")) and kept[3] == "" and len(both.duplicates) == 4
 
 
 def test_a_points_csv_gives_back_its_rows_to_the_last_bit(tmp_path):

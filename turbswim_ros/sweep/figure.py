@@ -110,7 +110,16 @@ def sweep_figure(groups: Sequence["GroupRow"], inset: Mapping[str, Any] | None, 
         ax.set_xlabel(r"$\tilde V_s = V_s/u_{rms}$")
         ax.set_ylabel(r"$\langle T\rangle/\tau_\Omega$")
         ax.set_title(f"(a) {what}: smart (solid) vs naive (dotted)", fontsize=9)
-        ax.legend(loc="lower left", fontsize=7.5, ncol=1)
+        # colour is B̃, line style the population: five entries, in the corner the curves leave free
+        # (above the slow swimmers' ⟨T⟩ at small Ṽ_s, left of the inset)
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color=B_COLOURS[k % len(B_COLOURS)], marker="o", label=f"B̃ = {b:g}")
+                   for k, b in enumerate(b_values)]
+        handles += [Line2D([], [], color="0.35", ls="-", marker="o", label=smart_label(controller)),
+                    Line2D([], [], color="0.35", ls=":", marker="s", markerfacecolor="white", label="naive")]
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.2, 0.99), fontsize=7.5, ncol=1,
+                  framealpha=0.9)
         ax_ratio.axhline(1.0, color="black", linewidth=1.0, linestyle="--")
         ax_ratio.set_xlabel(r"$\tilde V_s$")
         ax_ratio.set_ylabel(r"$\langle T\rangle_{smart}/\langle T\rangle_{naive}$")

@@ -15,7 +15,8 @@ earlier aggregate wrote. :func:`read_sources` takes any mix of
   ``source`` names the file and the folder it recorded,
 
 and combines them. A point (by name) found in two sources counts once when both
-give the same numbers (the same run copied, or re-run bitwise); with different
+give the same numbers (the same run copied, or re-run bitwise; the copy with
+its folder is kept, for the figures' arrivals); with different
 numbers the sources disagree about one run and :class:`SourceConflict` names
 both. Points of one (variant, B̃, Ṽ_s) must share their training and
 measurement windows: seeds of different protocols are never averaged.
@@ -149,6 +150,8 @@ def read_sources(targets: str | Path | Iterable[str | Path]) -> Sources:
                 raise SourceConflict(f"point {row.name}: {kept.source} and {row.source} differ in "
                                      f"{', '.join(differing[:6])}{' …' if len(differing) > 6 else ''}; "
                                      "one run cannot have two results")
+            if not kept.folder and row.folder:     # the copy with its folder: its arrivals draw too
+                by_name[row.name] = row
             if row.name not in duplicates:
                 duplicates.append(row.name)
     rows = list(by_name.values())             # in the order read (a sweep file's: its grid's)
