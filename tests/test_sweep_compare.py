@@ -74,3 +74,16 @@ def test_the_command_exits_by_agreement_and_writes_its_files(tmp_path, capsys, s
     assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "cmp")]) == status
     assert (tmp_path / "cmp" / "compare.md").is_file() and (tmp_path / "cmp" / "compare.json").is_file()
     assert ("everything agrees" in capsys.readouterr().out) == (status == 0)
+
+
+def test_a_points_csv_compares_as_its_folder_did(tmp_path):
+    """A sweep whose folders are gone compares through the points.csv its aggregate wrote."""
+    from turbswim_ros.sweep.aggregate import aggregate
+
+    make_sweep(tmp_path / "a")
+    make_sweep(tmp_path / "far", scale=1.5)
+    kept = aggregate(tmp_path / "a", figures=False).files["points_csv"]
+    assert compare_sweeps(kept, tmp_path / "a").all_agree
+    assert {p.status for p in compare_sweeps(kept, tmp_path / "a").points} == {"identical"}
+    far = compare_sweeps(kept, tmp_path / "far")
+    assert not far.all_agree and far.a == str(kept)

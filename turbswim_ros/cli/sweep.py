@@ -92,8 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--processes", type=int, default=None, help="local cluster: worker processes")
     ev.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler")
     cmp = commands.add_parser("compare", help="do two sweeps agree, point by point and per (Ṽ_s, B̃)?")
-    cmp.add_argument("a", help="sweep folder or file A")
-    cmp.add_argument("b", help="sweep folder or file B")
+    cmp.add_argument("a", help="sweep folder, sweep file or points.csv A")
+    cmp.add_argument("b", help="sweep folder, sweep file or points.csv B")
     cmp.add_argument("--out", default=None, help="write compare.md and compare.json here")
     summ = commands.add_parser("summarize", help="every completed point's summary again from its log "
                                                  "(current estimators), then the aggregate")

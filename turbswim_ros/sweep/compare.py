@@ -177,15 +177,26 @@ def _compare_groups(groups_a: Sequence[GroupRow], groups_b: Sequence[GroupRow]) 
     return out
 
 
+def _side(target: str | Path) -> tuple[str, list[PointRow]]:
+    """(what the table calls it, every completed point): a sweep folder, a sweep file's folder, or a
+    points.csv (:func:`.sources.read_points_csv`: a run whose folder is gone or on another host)."""
+    from .sources import read_points_csv
+
+    target = Path(target)
+    if target.is_file() and target.suffix == ".csv":
+        return str(target), read_points_csv(target)
+    folder, _ = resolve_target(target)
+    return str(folder), collect_points(folder)[0]
+
+
 def compare_sweeps(a: str | Path, b: str | Path) -> Comparison:
-    """Compare two sweep folders (or sweep files: their folders), point by point and per group."""
-    (folder_a, _), (folder_b, _) = resolve_target(a), resolve_target(b)
-    rows_a, _ = collect_points(folder_a)
-    rows_b, _ = collect_points(folder_b)
+    """Compare two sweeps (folders, sweep files: their folders, or points.csv files), point by point
+    and per group."""
+    (name_a, rows_a), (name_b, rows_b) = _side(a), _side(b)
     if not rows_a or not rows_b:
-        empty = folder_a if not rows_a else folder_b
+        empty = name_a if not rows_a else name_b
         raise ValueError(f"{empty}: no completed point to compare")
     names_a, names_b = {r.name for r in rows_a}, {r.name for r in rows_b}
-    return Comparison(str(folder_a), str(folder_b), _compare_points(rows_a, rows_b),
+    return Comparison(name_a, name_b, _compare_points(rows_a, rows_b),
                       _compare_groups(group_points(rows_a), group_points(rows_b)),
                       sorted(names_a - names_b), sorted(names_b - names_a))
