@@ -28,7 +28,7 @@ from typing import Any, Sequence
 
 from scipy import stats as scipy_stats
 
-from .aggregate import GroupRow, PointRow, collect_points, group_points, resolve_target
+from .aggregate import GroupRow, PointRow, group_points
 
 __all__ = ["Comparison", "GroupComparison", "PointComparison", "agree", "compare_sweeps"]
 
@@ -179,14 +179,11 @@ def _compare_groups(groups_a: Sequence[GroupRow], groups_b: Sequence[GroupRow]) 
 
 def _side(target: str | Path) -> tuple[str, list[PointRow]]:
     """(what the table calls it, every completed point): a sweep folder, a sweep file's folder, or a
-    points.csv (:func:`.sources.read_points_csv`: a run whose folder is gone or on another host)."""
-    from .sources import read_points_csv
+    points.csv (a run whose folder is gone or on another host)."""
+    from .sources import read_target
 
-    target = Path(target)
-    if target.is_file() and target.suffix == ".csv":
-        return str(target), read_points_csv(target)
-    folder, _ = resolve_target(target)
-    return str(folder), collect_points(folder)[0]
+    read = read_target(target, grid_only=False)
+    return read.label, read.rows
 
 
 def compare_sweeps(a: str | Path, b: str | Path) -> Comparison:

@@ -33,7 +33,7 @@ from typing import Any, Iterable, Sequence
 from .aggregate import PointRow, collect_points, resolve_target
 from .grid import Sweep
 
-__all__ = ["SourceConflict", "Sources", "read_points_csv", "read_sources", "same_run"]
+__all__ = ["SourceConflict", "Sources", "Target", "read_points_csv", "read_sources", "read_target", "same_run"]
 
 # what may differ between two copies of one run: where it lies, what it cost, where it was read
 _PLACE_FIELDS = frozenset({"folder", "log", "wall_s", "source"})
@@ -111,6 +111,37 @@ def _check_protocols(rows: Sequence[PointRow]) -> None:
                 "not averaged")
 
 
+@dataclass
+class Target:
+    """One source as :func:`read_target` read it."""
+
+    label: str                            # its sweep folder, or the points.csv's path
+    rows: list[PointRow]
+    missing: list[str]                    # a sweep file's grid points not completed there
+    folder: Path | None                   # None for a points.csv
+    sweep: Sweep | None
+
+
+def read_target(target: str | Path, *, grid_only: bool = True) -> Target:
+    """The completed points of one sweep file, sweep folder or points.csv (``FileNotFoundError`` if none).
+
+    A sweep file gives its grid's points only (``grid_only``; else every point
+    of its folder, as ``sweep compare`` reads it); each row's ``source`` says
+    where it was read.
+    """
+    target = Path(target)
+    if not target.exists():
+        raise FileNotFoundError(f"{target}: no such sweep file, sweep folder or points.csv")
+    if target.is_file() and target.suffix == ".csv":
+        return Target(str(target), read_points_csv(target), [], None, None)
+    folder, sweep = resolve_target(target)
+    names = [p.name for p in sweep.points] if grid_only and sweep is not None and not target.is_dir() else None
+    rows, missing = collect_points(folder, names)
+    for row in rows:
+        row.source = str(folder)
+    return Target(str(folder), rows, missing, folder, sweep)
+
+
 def read_sources(targets: str | Path | Iterable[str | Path]) -> Sources:
     """Every completed point of ``targets`` (sweep files, sweep folders, points.csv files), combined.
 
@@ -125,22 +156,13 @@ def read_sources(targets: str | Path | Iterable[str | Path]) -> Sources:
     folders: list[Path] = []
     duplicates: list[str] = []
     for target in targets:
-        target = Path(target)
-        if not target.exists():
-            raise FileNotFoundError(f"{target}: no such sweep file, sweep folder or points.csv")
-        if target.is_file() and target.suffix == ".csv":
-            rows = read_points_csv(target)
-        else:
-            folder, sweep = resolve_target(target)
-            names = [p.name for p in sweep.points] if sweep is not None and not target.is_dir() else None
-            rows, lost = collect_points(folder, names)
-            for row in rows:
-                row.source = str(folder)
-            missing.extend(n for n in lost if n not in missing)
-            folders.append(folder)
-            if sweep is not None:
-                sweeps.append(sweep)
-        for row in rows:
+        read = read_target(target)
+        missing.extend(n for n in read.missing if n not in missing)
+        if read.folder is not None:
+            folders.append(read.folder)
+        if read.sweep is not None:
+            sweeps.append(read.sweep)
+        for row in read.rows:
             kept = by_name.get(row.name)
             if kept is None:
                 by_name[row.name] = row
